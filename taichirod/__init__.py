@@ -1,0 +1,11 @@
+"""taichirod: dynamics of thin, twisted, elastic rods (Klapper 1996) on Taichi."""
+
+from .errors import BlowUpError, SceneError, UserError
+from .scene import Scene, load_scene, scene_from_dict
+from .simulation import Simulation
+from .writhe import linking_number, writhe
+
+__version__ = "0.1.0"
+
+__all__ = ["Scene", "SceneError", "UserError", "BlowUpError", "Simulation", "load_scene", "scene_from_dict",
+           "writhe", "linking_number", "__version__"]

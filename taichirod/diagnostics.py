@@ -1,0 +1,111 @@
+"""Diagnostics of one rod from a snapshot (NumPy, output times only).
+
+The energy here is an independent NumPy implementation of the discrete
+energy whose gradient the Taichi kernels compute (the tests compare them).
+
+Columns (names fixed: tools read them):
+t, Tw, Wr, Lk, energy, kinetic, spin, bending, twist, length, edge_error,
+max_tension, contact_energy, min_distance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .writhe import writhe
+
+COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
+           "max_tension", "contact_energy", "min_distance")
+
+
+def edges(x: np.ndarray, closed: bool) -> np.ndarray:
+    return (np.roll(x, -1, axis=0) - x) if closed else np.diff(x, axis=0)
+
+
+def curvature_binormal(x: np.ndarray, closed: bool) -> np.ndarray:
+    """κb at every vertex (zero at an open rod's end nodes)."""
+    e = edges(x, closed)
+    if closed:
+        e0, e1 = np.roll(e, 1, axis=0), e
+    else:
+        e0, e1 = e[:-1], e[1:]
+    l0 = np.linalg.norm(e0, axis=1)
+    l1 = np.linalg.norm(e1, axis=1)
+    kb = 2.0 * np.cross(e0, e1) / (l0 * l1 + np.einsum("ij,ij->i", e0, e1))[:, None]
+    if closed:
+        return kb
+    out = np.zeros_like(x)
+    out[1:-1] = kb
+    return out
+
+
+def vertex_weights(n: int, closed: bool) -> np.ndarray:
+    """Trapezoid weights: 1 per vertex, ½ at an open rod's ends."""
+    w = np.ones(n)
+    if not closed:
+        w[0] = w[-1] = 0.5
+    return w
+
+
+def bending_energy(x, h, gamma, closed) -> float:
+    kb = curvature_binormal(x, closed)
+    return float(np.sum(np.einsum("ij,ij->i", kb, kb)) / (2.0 * gamma * h))
+
+
+def twist_energy(omega, h, omega0, closed) -> float:
+    w = vertex_weights(len(omega), closed)
+    return float(0.5 * h * np.sum(w * (omega - omega0) ** 2))
+
+
+def total_twist(omega, h, closed) -> float:
+    """Tw = (1/2π)∫ω ds (trapezoid on open rods)."""
+    w = vertex_weights(len(omega), closed)
+    return float(h * np.sum(w * omega) / (2.0 * math.pi))
+
+
+def kinetic_energy(v, h, closed) -> float:
+    w = vertex_weights(len(v), closed)
+    return float(0.5 * h * np.sum(w * np.einsum("ij,ij->i", v, v)))
+
+
+def spin_energy(spin, h) -> float:
+    """½ Σ h m_j² over the edges (`spin` holds one value per edge)."""
+    return float(0.5 * h * np.sum(spin * spin))
+
+
+def curvature(x, closed) -> np.ndarray:
+    """Scalar curvature κ_i = |κb_i| / h_Voronoi at each vertex."""
+    e = edges(x, closed)
+    le = np.linalg.norm(e, axis=1)
+    kb = np.linalg.norm(curvature_binormal(x, closed), axis=1)
+    if closed:
+        vor = 0.5 * (le + np.roll(le, 1))
+    else:
+        vor = np.ones(len(x))
+        vor[1:-1] = 0.5 * (le[:-1] + le[1:])
+    return kb / vor
+
+
+def compute(snap: dict, gamma: float, omega0: float, closed: bool) -> dict:
+    """All diagnostics columns of a snapshot (see `Simulation.snapshot`)."""
+    x, v, omega, spin = snap["x"], snap["v"], snap["omega"], snap["spin"]
+    h = snap["h"]
+    le = np.linalg.norm(edges(x, closed), axis=1)
+    d = {"t": snap["t"]}
+    d["Tw"] = total_twist(omega, h, closed)
+    d["Wr"] = writhe(x, closed=closed)
+    d["Lk"] = d["Tw"] + d["Wr"]
+    d["kinetic"] = kinetic_energy(v, h, closed)
+    d["spin"] = spin_energy(spin, h)
+    d["bending"] = bending_energy(x, h, gamma, closed)
+    d["twist"] = twist_energy(omega, h, omega0, closed)
+    d["contact_energy"] = float(snap.get("contact_energy", 0.0))
+    d["energy"] = d["kinetic"] + d["spin"] + d["bending"] + d["twist"] + d["contact_energy"]
+    d["length"] = float(np.sum(le))
+    d["edge_error"] = float(np.max(np.abs(le - h)) / h)
+    tension = snap["tension"]
+    d["max_tension"] = float(np.max(np.abs(tension))) if tension.size else 0.0
+    d["min_distance"] = float(snap.get("min_distance", math.nan))
+    return {k: d[k] for k in COLUMNS}

@@ -1,0 +1,26 @@
+"""Error types. A `UserError` is the user's mistake: the CLI prints its one-line
+message and exits with code 2, never a traceback."""
+
+
+class UserError(Exception):
+    """A mistake in the user's input (scene file, command line)."""
+
+    exit_code = 2
+
+
+class SceneError(UserError):
+    """A scene key is missing, unknown, of the wrong type or out of range.
+
+    `key` is the dotted key path (``rod.nodes``); the message names the key,
+    what was expected and the value given.
+    """
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"{key}: {message}" if key else message)
+
+
+class BlowUpError(RuntimeError):
+    """The integration became unphysical (NaN, edge-length or energy growth)."""
+
+    exit_code = 3

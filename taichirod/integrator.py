@@ -1,0 +1,293 @@
+"""RK4 time stepping of the viscous Kirchhoff rod (paper sections 3–5).
+
+One RK4 stage (`_evaluate`) does, in order:
+  1. edges: e_j, l_j, t_j;
+  2. tangential-velocity projection (paper eq. 19): the stage velocity is
+     corrected so that t_j·(v_{j+1} − v_j) = r h exactly (one tridiagonal solve);
+  3. elastic forces: bending + twist coupling at vertices (`elastic`), their
+     scatter to nodes, drag −η1 μ v, contact (when on);
+  4. tension (paper eqs. 17–18): t_j·(a_{j+1} − a_j) = (r² + ṙ)h − |ė⊥|²/l
+     (one tridiagonal solve, cyclic for closed rods);
+  5. twist (paper eq. 13 as a first-order system, numerics §2):
+     ṁ_j = (ω_{j+1} − ω_j)/h − η2 m_j,
+     ω̇_i = (m_i − m_{i−1})/h + κB·Ṫ (eq. 12) − r ω_i  (ω = ω0 at free ends).
+After the four stages the state is advanced, h ← h e^{r dt}, and positions
+(one Newton step) and velocities are projected back onto the constraint.
+
+Kernels come in two flavours: `advance_serial` runs n steps in one launch
+with every loop serial (fastest on CPUs for small and medium rods: a parallel
+loop costs ~0.1 ms to launch there); `stage_parallel` + `finish_parallel`
+make one step in five launches with parallel loops over (rod, node) (GPUs,
+very large rods).
+"""
+
+import taichi as ti
+
+from . import contact as C
+from . import layout as L
+from .elastic import geometric_twist_rate, vertex_gradients
+from .tridiagonal import constraint_force, node_mass, solve_rod
+
+VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
+VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
+SCA1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+SCA2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+SCA3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
+
+
+
+@ti.func
+def stage_h(par: ti.template(), b, cdt):
+    """Edge length at the stage time: h(t + c dt) = h(t) e^{r c dt}."""
+    return par[b, L.P_H] * ti.exp(par[b, L.P_R] * cdt)
+
+
+@ti.func
+def compute_edges(wv: ti.template(), ws: ti.template(), B, n, closed: ti.template()):
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange(B, ne):
+        e = wv[b, (j + 1) % n, L.V_XS] - wv[b, j, L.V_XS]
+        le = e.norm()
+        ws[b, j, L.S_L] = le
+        wv[b, j, L.V_T] = e / le
+
+
+@ti.func
+def solve_all(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+    for b in range(B):
+        solve_rod(wv, ws, b, n, stage_h(par, b, cdt), closed)
+
+
+@ti.func
+def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+    """Paper eq. 19: make t_j·(v_{j+1} − v_j) = r h exactly (slot V_VS)."""
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange(B, ne):
+        dv = wv[b, (j + 1) % n, L.V_VS] - wv[b, j, L.V_VS]
+        ws[b, j, L.S_RHS] = par[b, L.P_R] * stage_h(par, b, cdt) - wv[b, j, L.V_T].dot(dv)
+    solve_all(wv, ws, par, B, n, cdt, closed)
+    for b, i in ti.ndrange(B, n):
+        h = stage_h(par, b, cdt)
+        wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(h, i, n, closed)
+
+
+@ti.func
+def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+    """Vertex gradients → edge gradients → node forces q (no tension)."""
+    ne = n if ti.static(closed) else n - 1
+    for b, i in ti.ndrange(B, n):
+        kb = ti.Vector([0.0, 0.0, 0.0])
+        g0 = ti.Vector([0.0, 0.0, 0.0])
+        g1 = ti.Vector([0.0, 0.0, 0.0])
+        geo = 0.0
+        if ti.static(closed) or (i > 0 and i < n - 1):
+            im = (i - 1 + n) % n
+            ip = (i + 1) % n
+            h = stage_h(par, b, cdt)
+            e0 = ws[b, im, L.S_L] * wv[b, im, L.V_T]
+            e1 = ws[b, i, L.S_L] * wv[b, i, L.V_T]
+            excess = ws[b, i, L.S_WS] - par[b, L.P_OMEGA0]
+            kb, g0, g1 = vertex_gradients(e0, e1, h, par[b, L.P_GINV], excess)
+            de0 = wv[b, i, L.V_VS] - wv[b, im, L.V_VS]
+            de1 = wv[b, ip, L.V_VS] - wv[b, i, L.V_VS]
+            geo = geometric_twist_rate(kb, e0, e1, de0, de1, h)
+        wv[b, i, L.V_KB] = kb
+        wv[b, i, L.V_G0] = g0
+        wv[b, i, L.V_G1] = g1
+        ws[b, i, L.S_GEO] = geo
+    for b, j in ti.ndrange(B, ne):
+        wv[b, j, L.V_DE] = wv[b, j, L.V_G1] + wv[b, (j + 1) % n, L.V_G0]
+    for b, i in ti.ndrange(B, n):
+        h = stage_h(par, b, cdt)
+        f = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(closed) or i < ne:
+            f += wv[b, i, L.V_DE]
+        if ti.static(closed) or i > 0:
+            f -= wv[b, (i - 1 + n) % n, L.V_DE]
+        f -= par[b, L.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, L.V_VS]
+        wv[b, i, L.V_Q] = f
+
+
+@ti.func
+def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+    """Paper eq. 18: t_j·(a_{j+1} − a_j) = (r² + ṙ)h − |ė⊥|²/l (ṙ = 0)."""
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange(B, ne):
+        h = stage_h(par, b, cdt)
+        r = par[b, L.P_R]
+        jp = (j + 1) % n
+        t = wv[b, j, L.V_T]
+        de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
+        dperp = de - de.dot(t) * t
+        g = r * r * h - dperp.dot(dperp) / ws[b, j, L.S_L]
+        dq = wv[b, jp, L.V_Q] / node_mass(h, jp, n, closed) - wv[b, j, L.V_Q] / node_mass(h, j, n, closed)
+        ws[b, j, L.S_RHS] = g - t.dot(dq)
+    solve_all(wv, ws, par, B, n, cdt, closed)
+    for b, i in ti.ndrange(B, n):
+        h = stage_h(par, b, cdt)
+        ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
+        wv[b, i, L.V_KV] = (wv[b, i, L.V_Q] + constraint_force(wv, ws, b, i, n, closed)) / node_mass(h, i, n, closed)
+        wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
+
+
+@ti.func
+def twist_rates(ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange(B, n):
+        h = stage_h(par, b, cdt)
+        km = 0.0
+        if ti.static(closed) or j < ne:
+            km = (ws[b, (j + 1) % n, L.S_WS] - ws[b, j, L.S_WS]) / h - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
+        ws[b, j, L.S_KM] = km
+        kw = 0.0
+        if ti.static(closed) or (j > 0 and j < n - 1):
+            jm = (j - 1 + n) % n
+            kw = (ws[b, j, L.S_MS] - ws[b, jm, L.S_MS]) / h + ws[b, j, L.S_GEO] - par[b, L.P_R] * ws[b, j, L.S_WS]
+        ws[b, j, L.S_KW] = kw
+
+
+@ti.func
+def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), B, n, cdt, closed: ti.template(), contact: ti.template()):
+    """All stage derivatives from the stage inputs in V_XS, V_VS, S_WS, S_MS."""
+    compute_edges(wv, ws, B, n, closed)
+    project_stage_velocity(wv, ws, par, B, n, cdt, closed)
+    elastic_forces(wv, ws, par, B, n, cdt, closed)
+    if ti.static(contact):
+        C.contact_forces(wv, ws, par, cells, B, n, closed)
+        for b, i in ti.ndrange(B, n):
+            wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
+    tension_and_acceleration(wv, ws, par, B, n, cdt, closed)
+    twist_rates(ws, par, B, n, cdt, closed)
+
+
+@ti.func
+def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), B, n, cdt, first):
+    for b, i in ti.ndrange(B, n):
+        if first:
+            wv[b, i, L.V_XS] = x[b, i]
+            wv[b, i, L.V_VS] = v[b, i]
+            ws[b, i, L.S_WS] = omega[b, i]
+            ws[b, i, L.S_MS] = spin[b, i]
+        else:
+            wv[b, i, L.V_XS] = x[b, i] + cdt * wv[b, i, L.V_KX]
+            wv[b, i, L.V_VS] = v[b, i] + cdt * wv[b, i, L.V_KV]
+            ws[b, i, L.S_WS] = omega[b, i] + cdt * ws[b, i, L.S_KW]
+            ws[b, i, L.S_MS] = spin[b, i] + cdt * ws[b, i, L.S_KM]
+
+
+@ti.func
+def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, closed: ti.template()):
+    """After a step: one Newton step of |e_j| = h on positions (with the
+    matching geometric twist change), then the velocity projection."""
+    ne = n if ti.static(closed) else n - 1
+    for b, i in ti.ndrange(B, n):
+        wv[b, i, L.V_XS] = x[b, i]
+    compute_edges(wv, ws, B, n, closed)
+    for b, j in ti.ndrange(B, ne):
+        h = par[b, L.P_H]
+        le = ws[b, j, L.S_L]
+        ws[b, j, L.S_RHS] = (h * h - le * le) / (2.0 * le)
+    solve_all(wv, ws, par, B, n, 0.0, closed)
+    for b, i in ti.ndrange(B, n):
+        wv[b, i, L.V_KX] = constraint_force(wv, ws, b, i, n, closed) / node_mass(par[b, L.P_H], i, n, closed)
+    for b, i in ti.ndrange(B, n):
+        if ti.static(closed) or (i > 0 and i < n - 1):
+            im = (i - 1 + n) % n
+            ip = (i + 1) % n
+            e0 = ws[b, im, L.S_L] * wv[b, im, L.V_T]
+            e1 = ws[b, i, L.S_L] * wv[b, i, L.V_T]
+            kb = 2.0 * e0.cross(e1) / (e0.norm() * e1.norm() + e0.dot(e1))
+            de0 = wv[b, i, L.V_KX] - wv[b, im, L.V_KX]
+            de1 = wv[b, ip, L.V_KX] - wv[b, i, L.V_KX]
+            omega[b, i] += geometric_twist_rate(kb, e0, e1, de0, de1, par[b, L.P_H])
+    for b, i in ti.ndrange(B, n):
+        x[b, i] += wv[b, i, L.V_KX]
+        wv[b, i, L.V_XS] = x[b, i]
+        wv[b, i, L.V_VS] = v[b, i]
+    compute_edges(wv, ws, B, n, closed)
+    project_stage_velocity(wv, ws, par, B, n, 0.0, closed)
+    for b, i in ti.ndrange(B, n):
+        v[b, i] = wv[b, i, L.V_VS]
+
+
+@ti.func
+def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), dt, s, closed: ti.template(), contact: ti.template()):
+    """Stage s (0..3) of classical RK4: k_s = f(y + c_s dt k_{s−1}), acc += w_s k_s."""
+    B = x.shape[0]
+    n = x.shape[1]
+    c = 0.0
+    w = 1.0 / 6.0
+    if s == 1 or s == 2:
+        c = 0.5
+        w = 2.0 / 6.0
+    elif s == 3:
+        c = 1.0
+    first = s == 0
+    load_stage(x, v, omega, spin, wv, ws, B, n, c * dt, first)
+    evaluate_stage(wv, ws, par, cells, B, n, c * dt, closed, contact)
+    for b, i in ti.ndrange(B, n):
+        keep = 0.0 if first else 1.0
+        wv[b, i, L.V_AX] = keep * wv[b, i, L.V_AX] + w * wv[b, i, L.V_KX]
+        wv[b, i, L.V_AV] = keep * wv[b, i, L.V_AV] + w * wv[b, i, L.V_KV]
+        ws[b, i, L.S_AW] = keep * ws[b, i, L.S_AW] + w * ws[b, i, L.S_KW]
+        ws[b, i, L.S_AM] = keep * ws[b, i, L.S_AM] + w * ws[b, i, L.S_KM]
+
+
+@ti.func
+def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), dt, closed: ti.template()):
+    B = x.shape[0]
+    n = x.shape[1]
+    for b, i in ti.ndrange(B, n):
+        x[b, i] += dt * wv[b, i, L.V_AX]
+        v[b, i] += dt * wv[b, i, L.V_AV]
+        omega[b, i] += dt * ws[b, i, L.S_AW]
+        spin[b, i] += dt * ws[b, i, L.S_AM]
+    for b in range(B):
+        par[b, L.P_H] *= ti.exp(par[b, L.P_R] * dt)
+        par[b, L.P_T] += dt
+    project_state(x, v, omega, wv, ws, par, B, n, closed)
+
+
+@ti.kernel
+def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: SCA1,
+                   dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
+    """n RK4 steps in one launch, every loop serial."""
+    ti.loop_config(serialize=True)
+    for _ in range(nsteps):
+        for s in range(4):
+            rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, closed, contact)
+        rk4_finish(x, v, omega, spin, wv, ws, par, dt, closed)
+
+
+@ti.kernel
+def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: SCA1,
+                   dt: ti.f64, s: ti.i32, closed: ti.template(), contact: ti.template()):
+    """One RK4 stage with parallel loops over (rod, node)."""
+    rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, closed, contact)
+
+
+@ti.kernel
+def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, dt: ti.f64,
+                    closed: ti.template()):
+    rk4_finish(x, v, omega, spin, wv, ws, par, dt, closed)
+
+
+@ti.kernel
+def evaluate(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: SCA1,
+             closed: ti.template(), contact: ti.template()):
+    """Stage derivatives, forces and tension at the current state (no step)."""
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        B = x.shape[0]
+        n = x.shape[1]
+        load_stage(x, v, omega, spin, wv, ws, B, n, 0.0, 1)
+        evaluate_stage(wv, ws, par, cells, B, n, 0.0, closed, contact)
+
+
+@ti.kernel
+def project(x: VEC2, v: VEC2, omega: SCA2, wv: VEC3, ws: SCA3, par: SCA2, iterations: ti.i32,
+            closed: ti.template()):
+    """Project positions onto |e_j| = h (Newton) and velocities onto eq. 19."""
+    ti.loop_config(serialize=True)
+    for _ in range(iterations):
+        project_state(x, v, omega, wv, ws, par, x.shape[0], x.shape[1], closed)

@@ -1,0 +1,55 @@
+"""Taichi is initialised once per process (f64, offline cache on)."""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+_STATE = {"arch": None}
+
+
+def _has_gpu() -> bool:
+    import taichi as ti
+
+    for arch in (ti.cuda, ti.vulkan, ti.metal):
+        try:
+            if ti.lang.misc.is_arch_supported(arch):
+                return True
+        except Exception:  # noqa: BLE001 - probing only
+            pass
+    return False
+
+
+def init_taichi(arch: str = "cpu") -> str:
+    """Initialise Taichi once; later calls return the arch already in use.
+
+    `arch` is "cpu", "gpu" or "auto". "gpu" falls back to the CPU with a
+    one-line warning when no GPU is present. Returns "cpu" or "gpu".
+    """
+    import taichi as ti
+
+    if _STATE["arch"] is not None:
+        return _STATE["arch"]
+    if arch not in ("cpu", "gpu", "auto"):
+        from .errors import UserError
+
+        raise UserError(f"--arch: expected one of cpu, gpu, auto, got {arch!r}")
+    use_gpu = False
+    if arch in ("gpu", "auto"):
+        use_gpu = _has_gpu()
+        if not use_gpu and arch == "gpu":
+            warnings.warn("no GPU found: running on the CPU", RuntimeWarning, stacklevel=2)
+    kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN)
+    cache = os.environ.get("TAICHIROD_CACHE")
+    if cache:
+        kwargs["offline_cache_file_path"] = cache
+    if use_gpu:
+        ti.init(arch=ti.gpu, **kwargs)
+    else:
+        ti.init(arch=ti.cpu, **kwargs)
+    _STATE["arch"] = "gpu" if use_gpu else "cpu"
+    return _STATE["arch"]
+
+
+def current_arch() -> str | None:
+    return _STATE["arch"]

@@ -1,0 +1,308 @@
+"""Scene files: TOML → validated, frozen `Scene`.
+
+Every key is declared once in `SCHEMA` with its type, default, allowed range
+and a one-line description; validation errors name the dotted key, what was
+expected and the value given, and suggest the nearest valid key for a
+misspelling. `Scene.to_toml()` writes the fully resolved scene back out.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .errors import SceneError
+
+AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: str                      # "int" | "float" | "str" | "bool" | "float_or_auto"
+    default: Any
+    doc: str
+    check: Callable[[Any], bool] | None = None
+    expect: str = ""               # range text for messages, e.g. "> 0"
+    choices: tuple = ()
+
+
+def _pos(v):
+    return v > 0
+
+
+def _nonneg(v):
+    return v >= 0
+
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "": {
+        "name": Key("str", None, "run name; output folder outputs/<name>/ (default: file stem)",
+                    lambda v: v != "" and all(c.isalnum() or c in "-_." for c in v),
+                    "a non-empty name of letters, digits, '-', '_' or '.'"),
+    },
+    "rod": {
+        "topology": Key("str", "closed", "closed ring or open rod with free ends", choices=("closed", "open")),
+        "length": Key("float", 2 * math.pi, "total arclength L at t = 0", _pos, "> 0"),
+        "nodes": Key("int", 64, "number of discretization nodes N", lambda v: v >= 4, ">= 4"),
+        "shape": Key("str", None, "initial centreline: closed 'circle'; open 'line' or 'arc'",
+                     choices=("circle", "line", "arc")),
+        "arc_angle": Key("float", 1.0, "open 'arc': total turning angle in radians", lambda v: 0 < v < 2 * math.pi,
+                         "in (0, 2π)"),
+        "perturbation": Key("float", 1e-3, "out-of-plane shape perturbation amplitude, relative to L", _nonneg, ">= 0"),
+        "perturbation_shape": Key("str", "mixed", "'mixed' (mode + seeded random), 'mode', 'bump', 'random', 'none'",
+                                  choices=("mixed", "mode", "bump", "random", "none")),
+        "perturbation_mode": Key("int", 2, "wave number n of the 'mode' perturbation", lambda v: v >= 1, ">= 1"),
+        "perturbation_center": Key("float", 0.0, "arclength s of the 'bump' centre (0 <= s <= L)", _nonneg, ">= 0"),
+        "perturbation_width": Key("float", 0.05, "'bump' width (Gaussian sigma), relative to L", _pos, "> 0"),
+        "seed": Key("int", 0, "seed of the random part of the perturbation", _nonneg, ">= 0"),
+    },
+    "material": {
+        "gamma": Key("float", 1.0, "Γ = C/A, twist over bending stiffness", _pos, "> 0"),
+        "omega0": Key("float", 0.0, "intrinsic twist density ω0"),
+    },
+    "twist": {
+        "total": Key("float", None, "Tw at t = 0 in turns (closed rods; open rods start at ω0 unless set)"),
+        "modulation": Key("float", 0.0, "ω(s,0) = 2π·Tw/L·(1 + modulation·sin(2πs/L))"),
+    },
+    "drag": {
+        "eta1": Key("float", 1.0, "translational drag η1", _nonneg, ">= 0"),
+        "eta2": Key("float", 1.0, "twist (spin) damping η2 of the intrinsic spin", _nonneg, ">= 0"),
+    },
+    "run": {
+        "t_end": Key("float", 10.0, "end time", _pos, "> 0"),
+        "dt": Key("float_or_auto", AUTO, "time step, or 'auto' (stable estimate from h and Γ)", _pos, "> 0"),
+        "dt_safety": Key("float", 0.25, "'auto' step: dt = dt_safety·h²·√Γ (capped by damping and twist waves)",
+                         lambda v: 0 < v <= 0.6, "in (0, 0.6]"),
+        "output_interval": Key("float", 0.5, "time between output frames and diagnostics rows", _pos, "> 0"),
+    },
+}
+
+
+def _type_name(kind: str) -> str:
+    return {"int": "an integer", "float": "a number", "str": "a string", "bool": "true or false",
+            "float_or_auto": "a number or \"auto\""}[kind]
+
+
+def _coerce(path: str, spec: Key, value: Any) -> Any:
+    kind = spec.kind
+    if kind == "float_or_auto" and isinstance(value, str):
+        if value != AUTO:
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        return value
+    if kind in ("float", "float_or_auto"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(path, f"expected a finite number, got {value!r}")
+    elif kind == "int":
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+    if spec.choices and value not in spec.choices:
+        raise SceneError(path, f"expected one of {', '.join(repr(c) for c in spec.choices)}, got {value!r}")
+    if spec.check is not None and not spec.check(value):
+        raise SceneError(path, f"expected {spec.expect}, got {value!r}")
+    return value
+
+
+def _suggest(name: str, options) -> str:
+    close = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+@dataclass(frozen=True)
+class Section:
+    """A validated scene section: attribute access to its resolved keys."""
+
+    values: tuple
+
+    def __getattr__(self, item):
+        for k, v in object.__getattribute__(self, "values"):
+            if k == item:
+                return v
+        raise AttributeError(item)
+
+    def as_dict(self) -> dict:
+        return dict(self.values)
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    rod: Section
+    material: Section
+    twist: Section
+    drag: Section
+    run: Section
+    source: str = field(default="", compare=False)
+
+    @property
+    def closed(self) -> bool:
+        return self.rod.topology == "closed"
+
+    @property
+    def h(self) -> float:
+        """Edge length at t = 0."""
+        n_edges = self.rod.nodes if self.closed else self.rod.nodes - 1
+        return self.rod.length / n_edges
+
+    def as_dict(self) -> dict:
+        out = {"name": self.name}
+        for sec in SCHEMA:
+            if sec:
+                out[sec] = getattr(self, sec).as_dict()
+        return out
+
+    def to_toml(self) -> str:
+        d = self.as_dict()
+        lines = [f"name = {_toml_value(d['name'])}"]
+        for sec, vals in d.items():
+            if sec == "name":
+                continue
+            lines.append("")
+            lines.append(f"[{sec}]")
+            for k, v in vals.items():
+                if v is None:
+                    continue
+                lines.append(f"{k} = {_toml_value(v)}")
+        return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    raise TypeError(v)
+
+
+def parse_value(text: str):
+    """Parse a command-line override value as a TOML value; bare words are strings."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _apply_overrides(raw: dict, overrides: dict) -> None:
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        if len(parts) == 1:
+            raw[parts[0]] = value
+        elif len(parts) == 2:
+            sec = raw.setdefault(parts[0], {})
+            if not isinstance(sec, dict):
+                raise SceneError(parts[0], f"expected a table, got {sec!r}")
+            sec[parts[1]] = value
+        else:
+            raise SceneError(dotted, "expected an override key of the form section.key")
+
+
+def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
+    """Validate a raw (parsed TOML) dict into a frozen Scene."""
+    if not isinstance(raw, dict):
+        raise SceneError("", "expected a TOML table at the top level")
+    sections = [s for s in SCHEMA if s]
+    for k in raw:
+        if k not in SCHEMA[""] and k not in SCHEMA:
+            raise SceneError(k, "unknown key" + _suggest(k, sections + list(SCHEMA[""])))
+    resolved: dict[str, dict] = {}
+    for sec in SCHEMA:
+        if sec == "":
+            table = {k: v for k, v in raw.items() if k in SCHEMA[""]}
+        else:
+            table = raw.get(sec, {})
+            if not isinstance(table, dict):
+                raise SceneError(sec, f"expected a table [{sec}], got {table!r}")
+        out = {}
+        for k, v in table.items():
+            if k not in SCHEMA[sec]:
+                p = f"{sec}.{k}" if sec else k
+                raise SceneError(p, "unknown key" + _suggest(k, SCHEMA[sec]))
+        for k, spec in SCHEMA[sec].items():
+            p = f"{sec}.{k}" if sec else k
+            out[k] = _coerce(p, spec, table[k]) if k in table else spec.default
+        resolved[sec] = out
+
+    scene_name = resolved[""]["name"] or name
+    rod = resolved["rod"]
+    closed = rod["topology"] == "closed"
+    # topology-dependent defaults and consistency checks
+    if rod["shape"] is None:
+        rod["shape"] = "circle" if closed else "line"
+    if closed and rod["shape"] != "circle":
+        raise SceneError("rod.shape", f"expected 'circle' for a closed rod, got {rod['shape']!r}")
+    if not closed and rod["shape"] == "circle":
+        raise SceneError("rod.shape", "expected 'line' or 'arc' for an open rod, got 'circle'")
+    rod_tbl = raw.get("rod", {})
+    if closed and "arc_angle" in rod_tbl:
+        raise SceneError("rod.arc_angle", "only applies to an open rod with shape 'arc'")
+    if rod["perturbation_center"] > rod["length"]:
+        raise SceneError("rod.perturbation_center",
+                         f"expected an arclength in [0, rod.length = {rod['length']}], got {rod['perturbation_center']}")
+    tw = resolved["twist"]
+    if tw["total"] is None and closed:
+        tw["total"] = 0.0
+
+    run = resolved["run"]
+    if run["output_interval"] > run["t_end"]:
+        raise SceneError("run.output_interval",
+                         f"expected a value <= run.t_end = {run['t_end']}, got {run['output_interval']}")
+    scene = Scene(
+        name=scene_name,
+        **{sec: Section(tuple(resolved[sec].items())) for sec in SCHEMA if sec},
+        source=source,
+    )
+    if run["dt"] != AUTO:
+        limit = stable_dt_estimate(scene)
+        if run["dt"] > 4.0 * limit:
+            raise SceneError("run.dt", f"expected a step below the stability estimate 4·{limit:.3g} "
+                                       f"(h = {scene.h:.3g}, Γ = {scene.material.gamma:g}), got {run['dt']}")
+    return scene
+
+
+def stable_dt_estimate(scene: Scene) -> float:
+    """Explicit-RK4 step estimate: bending waves (dt ~ h²√Γ), twist waves
+    (speed 1: dt ~ h) and drag (dt ~ 1/η)."""
+    h = scene.h
+    s = scene.run.dt_safety
+    dt = s * h * h * math.sqrt(scene.material.gamma)
+    dt = min(dt, 1.0 * h)
+    eta = max(scene.drag.eta1, scene.drag.eta2)
+    if eta > 0:
+        dt = min(dt, 1.0 / eta)
+    return dt
+
+
+def load_scene(path, overrides: dict | None = None) -> Scene:
+    """Read and validate a TOML scene file; `overrides` maps dotted keys to values."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError("", f"scene file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError("", f"cannot read scene file {path}: {exc}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError("", f"{path}: invalid TOML: {exc}") from None
+    if overrides:
+        _apply_overrides(raw, overrides)
+    return scene_from_dict(raw, name=path.stem, source=str(path))

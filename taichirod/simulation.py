@@ -1,0 +1,164 @@
+"""`Simulation`: one rod of a scene, stepped by the Taichi kernels.
+
+Fixed data (topology, Γ, η, ω0, contact) sits in the per-rod parameter
+array; time-varying data (x, v, ω, m) in its own ndarrays (see `layout`).
+All arrays are ndarrays, so kernels compile once per process and any number
+of simulations can live side by side.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from . import diagnostics as D
+from . import integrator as I
+from . import layout as L
+from .initial import initial_centreline, initial_twist
+from .runtime import init_taichi
+from .scene import AUTO, Scene, stable_dt_estimate
+
+# Above this many nodes the parallel kernels win on a CPU (a parallel loop
+# costs ~0.1 ms to launch there); on a GPU they are always used.
+PARALLEL_NODES_CPU = 50_000
+
+
+def resolve_dt(scene: Scene) -> float:
+    """The step: scene.run.dt, or the stability estimate, shrunk so that the
+    output interval is a whole number of steps."""
+    dt = stable_dt_estimate(scene) if scene.run.dt == AUTO else float(scene.run.dt)
+    per = max(1, math.ceil(scene.run.output_interval / dt - 1e-9))
+    return scene.run.output_interval / per
+
+
+class Simulation:
+    """A rod evolving under the viscous Kirchhoff dynamics of a scene."""
+
+    def __init__(self, scene: Scene, arch: str = "cpu"):
+        self.arch = init_taichi(arch)
+        self.scene = scene
+        self.closed = scene.closed
+        self.dt = resolve_dt(scene)
+        self.t0 = 0.0
+        self.nsteps = 0
+        self._alloc(scene.rod.nodes)
+        p = np.zeros((1, L.NP))
+        p[0, L.P_H] = scene.h
+        p[0, L.P_R] = 0.0
+        p[0, L.P_GINV] = 1.0 / scene.material.gamma
+        p[0, L.P_OMEGA0] = scene.material.omega0
+        p[0, L.P_ETA1] = scene.drag.eta1
+        p[0, L.P_ETA2] = scene.drag.eta2
+        self.par.from_numpy(p)
+        self.contact = False
+        x = initial_centreline(scene)
+        omega = initial_twist(scene)
+        self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(len(x)), project=True)
+
+    # -- memory -------------------------------------------------------------
+    def _alloc(self, n: int):
+        self.n = n
+        self.x = ti.Vector.ndarray(3, ti.f64, shape=(1, n))
+        self.v = ti.Vector.ndarray(3, ti.f64, shape=(1, n))
+        self.omega = ti.ndarray(ti.f64, shape=(1, n))
+        self.spin = ti.ndarray(ti.f64, shape=(1, n))
+        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(1, n, L.NV))
+        self.ws = ti.ndarray(ti.f64, shape=(1, n, L.NS))
+        self.wv.fill(0.0)
+        self.ws.fill(0.0)
+        self.cells = ti.ndarray(ti.i32, shape=(1,))
+        if not hasattr(self, "par"):
+            self.par = ti.ndarray(ti.f64, shape=(1, L.NP))
+
+    def set_state(self, x, v=None, omega=None, spin=None, project: bool = False):
+        """Load NumPy state arrays; `project=True` puts x exactly onto
+        |e_j| = h and v onto the velocity constraint (ω is left as given)."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape[0] != self.n:
+            self._alloc(x.shape[0])
+        self.x.from_numpy(x[None])
+        self.v.from_numpy((np.zeros_like(x) if v is None else np.asarray(v, np.float64))[None])
+        if omega is not None:
+            self.omega.from_numpy(np.asarray(omega, np.float64)[None])
+        if spin is not None:
+            self.spin.from_numpy(np.asarray(spin, np.float64)[None])
+        if project:
+            om = self.omega.to_numpy()
+            I.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
+            self.omega.from_numpy(om)
+
+    # -- time stepping ------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.t0 + self.nsteps * self.dt
+
+    @property
+    def h(self) -> float:
+        return float(self.par.to_numpy()[0, L.P_H])
+
+    def _sync_time(self):
+        p = self.par.to_numpy()
+        p[0, L.P_T] = self.t
+        self.par.from_numpy(p)
+
+    def step(self, n: int = 1):
+        """Advance n RK4 steps of size dt."""
+        n = int(n)
+        if n <= 0:
+            return
+        if self.arch == "gpu" or self.n >= PARALLEL_NODES_CPU:
+            args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
+            for _ in range(n):
+                for s in range(4):
+                    I.stage_parallel(*args, self.cells, self.dt, s, self.closed, self.contact)
+                I.finish_parallel(*args, self.dt, self.closed)
+        else:
+            I.advance_serial(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
+                             self.dt, n, self.closed, self.contact)
+        self.nsteps += n
+
+    def steps_until(self, t: float) -> int:
+        return max(0, int(round((t - self.t) / self.dt)))
+
+    def advance_to(self, t: float, chunk: int = 2000):
+        """Advance to time t (rounded to a whole number of steps)."""
+        remaining = self.steps_until(t)
+        while remaining > 0:
+            k = min(chunk, remaining)
+            self.step(k)
+            remaining -= k
+
+    # -- output -------------------------------------------------------------
+    def snapshot(self) -> dict:
+        """NumPy copies of the state: x (N,3), v, omega (N,), spin (edges),
+        tension (edges), curvature (vertices), t and h."""
+        I.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
+                   self.closed, self.contact)
+        ws = self.ws.to_numpy()[0]
+        ne = self.n if self.closed else self.n - 1
+        x = self.x.to_numpy()[0]
+        snap = {
+            "t": self.t,
+            "h": self.h,
+            "x": x,
+            "v": self.v.to_numpy()[0],
+            "omega": self.omega.to_numpy()[0],
+            "spin": self.spin.to_numpy()[0][:ne],
+            "tension": ws[:ne, L.S_TEN].copy(),
+            "curvature": D.curvature(x, self.closed),
+        }
+        if self.contact:
+            snap["contact_energy"] = float(np.sum(ws[:, L.S_DEN]))
+        return snap
+
+    def forces(self) -> np.ndarray:
+        """Node forces q (everything but tension) at the current state."""
+        I.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
+                   self.closed, self.contact)
+        return self.wv.to_numpy()[0, :, L.V_Q].copy()
+
+    def diagnostics(self) -> dict:
+        snap = self.snapshot()
+        return D.compute(snap, self.scene.material.gamma, self.scene.material.omega0, self.closed)

@@ -1,0 +1,111 @@
+"""The tension matrix and its O(N) solves (paper eqs. 17–18).
+
+For node forces q and edge tensions T_j (force +T_j t_j on node j and −T_j t_j
+on node j+1), requiring t_j·(a_{j+1} − a_j) = g_j gives the symmetric
+negative-definite system
+
+    c⁻_j/μ_j T_{j−1} − (1/μ_j + 1/μ_{j+1}) T_j + c⁺_j/μ_{j+1} T_{j+1} = rhs_j,
+
+c⁻_j = t_j·t_{j−1}, c⁺_j = t_j·t_{j+1}, μ node masses. Open rods: T = 0
+beyond the ends (tridiagonal, Thomas). Closed rods: indices cyclic
+(Thomas + Sherman–Morrison). The same matrix projects velocities and
+positions onto the constraint (paper eq. 19). Each rod's solve is a serial
+loop; rods of a batch solve in parallel.
+"""
+
+import taichi as ti
+
+from . import layout as L
+
+
+@ti.func
+def node_mass(h, i, n, closed: ti.template()):
+    """μ_i = h per node; an open rod's end nodes carry h/2."""
+    m = h
+    if ti.static(not closed):
+        if i == 0 or i == n - 1:
+            m = 0.5 * h
+    return m
+
+
+@ti.func
+def _coeffs(wv: ti.template(), b, j, n, h, closed: ti.template()):
+    """(sub, diag, super) of row j of the tension matrix."""
+    ne = n if ti.static(closed) else n - 1
+    jm = (j - 1 + ne) % ne if ti.static(closed) else j - 1
+    jp = (j + 1) % ne if ti.static(closed) else j + 1
+    k1 = (j + 1) % n
+    mu0 = node_mass(h, j, n, closed)
+    mu1 = node_mass(h, k1, n, closed)
+    t = wv[b, j, L.V_T]
+    a = 0.0
+    c = 0.0
+    if ti.static(closed) or j > 0:
+        a = t.dot(wv[b, jm, L.V_T]) / mu0
+    if ti.static(closed) or j < ne - 1:
+        c = t.dot(wv[b, jp, L.V_T]) / mu1
+    d = -(1.0 / mu0 + 1.0 / mu1)
+    return a, d, c
+
+
+@ti.func
+def solve_rod(wv: ti.template(), ws: ti.template(), b, n, h, closed: ti.template()):
+    """Solve the tension matrix of rod b: ws[.., S_RHS] → ws[.., S_SOL]."""
+    if ti.static(not closed):
+        ne = n - 1
+        a, d, c = _coeffs(wv, b, 0, n, h, closed)
+        ws[b, 0, L.S_CP] = c / d
+        ws[b, 0, L.S_Y] = ws[b, 0, L.S_RHS] / d
+        for j in range(1, ne):
+            a, d, c = _coeffs(wv, b, j, n, h, closed)
+            m = d - a * ws[b, j - 1, L.S_CP]
+            ws[b, j, L.S_CP] = c / m
+            ws[b, j, L.S_Y] = (ws[b, j, L.S_RHS] - a * ws[b, j - 1, L.S_Y]) / m
+        ws[b, ne - 1, L.S_SOL] = ws[b, ne - 1, L.S_Y]
+        for k in range(1, ne):
+            j = ne - 1 - k
+            ws[b, j, L.S_SOL] = ws[b, j, L.S_Y] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_SOL]
+    else:
+        # cyclic: A = A' + u vᵀ with u = (γ, 0, …, 0, c_{n−1}), v = (1, 0, …, 0, a_0/γ)
+        ne = n
+        a0, d0, c0 = _coeffs(wv, b, 0, n, h, closed)
+        al, dl, cl = _coeffs(wv, b, ne - 1, n, h, closed)
+        gam = -d0
+        # forward sweep for two right-hand sides: y (rhs) and z (u)
+        dd = d0 - gam
+        ws[b, 0, L.S_CP] = c0 / dd
+        ws[b, 0, L.S_Y] = ws[b, 0, L.S_RHS] / dd
+        ws[b, 0, L.S_Z] = gam / dd
+        for j in range(1, ne):
+            a, d, c = _coeffs(wv, b, j, n, h, closed)
+            u = 0.0
+            if j == ne - 1:
+                d = d - a0 * cl / gam
+                c = 0.0
+                u = cl
+            m = d - a * ws[b, j - 1, L.S_CP]
+            ws[b, j, L.S_CP] = c / m
+            ws[b, j, L.S_Y] = (ws[b, j, L.S_RHS] - a * ws[b, j - 1, L.S_Y]) / m
+            ws[b, j, L.S_Z] = (u - a * ws[b, j - 1, L.S_Z]) / m
+        # back substitution, in place
+        for k in range(1, ne):
+            j = ne - 1 - k
+            ws[b, j, L.S_Y] = ws[b, j, L.S_Y] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_Y]
+            ws[b, j, L.S_Z] = ws[b, j, L.S_Z] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_Z]
+        fac = (ws[b, 0, L.S_Y] + a0 / gam * ws[b, ne - 1, L.S_Y]) / (
+            1.0 + ws[b, 0, L.S_Z] + a0 / gam * ws[b, ne - 1, L.S_Z])
+        for j in range(ne):
+            ws[b, j, L.S_SOL] = ws[b, j, L.S_Y] - fac * ws[b, j, L.S_Z]
+
+
+@ti.func
+def constraint_force(wv: ti.template(), ws: ti.template(), b, i, n, closed: ti.template()):
+    """Σ_j λ_j ∇_{x_i}: λ_i t_i − λ_{i−1} t_{i−1} with λ in S_SOL (edges)."""
+    f = ti.Vector([0.0, 0.0, 0.0])
+    ne = n if ti.static(closed) else n - 1
+    if ti.static(closed) or i < ne:
+        f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
+    if ti.static(closed) or i > 0:
+        im = (i - 1 + n) % n
+        f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+    return f

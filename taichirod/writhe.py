@@ -1,0 +1,121 @@
+"""Exact writhe of a polygon and the Gauss linking number of two polygons
+(paper eqs. 14–15).
+
+Each pair of segments contributes its signed solid angle Ω/4π (Klenin &
+Langowski 2000, method 1a): for p1→p2 and p3→p4 with r_ab = p_b − p_a,
+n1 = r13×r14, n2 = r14×r24, n3 = r24×r23, n4 = r23×r13 (normalized),
+Ω* = Σ asin(n_k·n_{k+1}), Ω = Ω*·sign((r34×r12)·r13).
+Wr = Σ_{i≠j} Ω_ij / 4π over non-adjacent segments (for a closed polygon the
+last and first segments are adjacent too). Coplanar or degenerate pairs
+(cross products at round-off level) count as 0.
+
+The kernel is parallel over rows (one segment i against all j); each row is
+summed serially and the rows are added in NumPy, so results are
+deterministic.
+"""
+
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from .runtime import init_taichi
+
+PTS = ti.types.ndarray(dtype=ti.math.vec3, ndim=1)
+ROW = ti.types.ndarray(dtype=ti.f64, ndim=1)
+
+_EPS = 1e-12
+
+
+@ti.func
+def _unit(a, scale):
+    n = a.norm()
+    ok = n > _EPS * scale
+    u = a
+    if ok:
+        u = a / n
+    return u, ok
+
+
+@ti.func
+def solid_angle(p1, p2, p3, p4):
+    """Signed Ω of segment p1→p2 against p3→p4 (Gauss integral × 4π)."""
+    r12 = p2 - p1
+    r34 = p4 - p3
+    r13 = p3 - p1
+    r14 = p4 - p1
+    r23 = p3 - p2
+    r24 = p4 - p2
+    scale = (r13.norm() + r14.norm() + r23.norm() + r24.norm()) ** 2
+    out = 0.0
+    triple = r34.cross(r12).dot(r13)
+    if ti.abs(triple) > _EPS * r34.norm() * r12.norm() * r13.norm():
+        n1, ok1 = _unit(r13.cross(r14), scale)
+        n2, ok2 = _unit(r14.cross(r24), scale)
+        n3, ok3 = _unit(r24.cross(r23), scale)
+        n4, ok4 = _unit(r23.cross(r13), scale)
+        if ok1 and ok2 and ok3 and ok4:
+            om = (ti.asin(ti.math.clamp(n1.dot(n2), -1.0, 1.0)) + ti.asin(ti.math.clamp(n2.dot(n3), -1.0, 1.0))
+                  + ti.asin(ti.math.clamp(n3.dot(n4), -1.0, 1.0)) + ti.asin(ti.math.clamp(n4.dot(n1), -1.0, 1.0)))
+            out = om if triple > 0 else -om
+    return out
+
+
+@ti.kernel
+def _writhe_rows(p: PTS, closed: ti.i32, rows: ROW):
+    n = p.shape[0]
+    ns = n if closed else n - 1
+    for i in range(ns):
+        acc = 0.0
+        for j in range(ns):
+            adjacent = ti.abs(i - j) <= 1
+            if closed:
+                adjacent = adjacent or ti.abs(i - j) == ns - 1
+            if not adjacent:
+                acc += solid_angle(p[i], p[(i + 1) % n], p[j], p[(j + 1) % n])
+        rows[i] = acc
+
+
+@ti.kernel
+def _link_rows(p: PTS, q: PTS, rows: ROW):
+    n = p.shape[0]
+    m = q.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(m):
+            acc += solid_angle(p[i], p[(i + 1) % n], q[j], q[(j + 1) % m])
+        rows[i] = acc
+
+
+def _points(points, name: str) -> np.ndarray:
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2:
+        raise ValueError(f"{name}: expected an (N, 3) array with N >= 2, got shape {p.shape}")
+    return p
+
+
+def writhe(points, closed: bool = True) -> float:
+    """Exact writhe of the polygon through `points` ((N, 3) array).
+
+    `closed=True` joins the last point to the first. For an open polyline
+    this is the writhe of the open curve (not a topological quantity).
+    """
+    init_taichi()
+    p = _points(points, "points")
+    n = p.shape[0]
+    if n < 4:
+        return 0.0
+    rows = np.zeros(n, dtype=np.float64)
+    _writhe_rows(p, int(bool(closed)), rows)
+    return math.fsum(rows) / (4.0 * math.pi)
+
+
+def linking_number(curve_a, curve_b) -> float:
+    """Gauss linking integral of two closed polygons (an integer for disjoint curves)."""
+    init_taichi()
+    p = _points(curve_a, "curve_a")
+    q = _points(curve_b, "curve_b")
+    rows = np.zeros(p.shape[0], dtype=np.float64)
+    _link_rows(p, q, rows)
+    return math.fsum(rows) / (4.0 * math.pi)
