@@ -1,5 +1,9 @@
 """taichirod: dynamics of thin, twisted, elastic rods (Klapper 1996) on Taichi."""
 
+import os as _os
+
+_os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout clean for tools
+
 from .errors import BlowUpError, SceneError, UserError
 from .scene import Scene, load_scene, scene_from_dict
 from .simulation import Simulation

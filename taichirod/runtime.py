@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import warnings
 
@@ -43,10 +45,8 @@ def init_taichi(arch: str = "cpu") -> str:
     cache = os.environ.get("TAICHIROD_CACHE")
     if cache:
         kwargs["offline_cache_file_path"] = cache
-    if use_gpu:
-        ti.init(arch=ti.gpu, **kwargs)
-    else:
-        ti.init(arch=ti.cpu, **kwargs)
+    with contextlib.redirect_stdout(io.StringIO()):   # ti.init prints its arch to stdout
+        ti.init(arch=ti.gpu if use_gpu else ti.cpu, **kwargs)
     _STATE["arch"] = "gpu" if use_gpu else "cpu"
     return _STATE["arch"]
 

@@ -130,6 +130,29 @@ class Simulation:
             self.step(k)
             remaining -= k
 
+    # -- checkpoints --------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Everything needed to continue bit-for-bit: NumPy arrays + counters."""
+        return {
+            "x": self.x.to_numpy()[0], "v": self.v.to_numpy()[0], "omega": self.omega.to_numpy()[0],
+            "spin": self.spin.to_numpy()[0], "par": self.par.to_numpy()[0],
+            "t0": np.float64(self.t0), "nsteps": np.int64(self.nsteps), "dt": np.float64(self.dt),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a `state_dict` (same scene); continues exactly where it left off."""
+        x = np.asarray(state["x"], np.float64)
+        if x.shape[0] != self.n:
+            self._alloc(x.shape[0])
+        self.x.from_numpy(x[None])
+        self.v.from_numpy(np.asarray(state["v"], np.float64)[None])
+        self.omega.from_numpy(np.asarray(state["omega"], np.float64)[None])
+        self.spin.from_numpy(np.asarray(state["spin"], np.float64)[None])
+        self.par.from_numpy(np.asarray(state["par"], np.float64)[None])
+        self.t0 = float(state["t0"])
+        self.nsteps = int(state["nsteps"])
+        self.dt = float(state["dt"])
+
     # -- output -------------------------------------------------------------
     def snapshot(self) -> dict:
         """NumPy copies of the state: x (N,3), v, omega (N,), spin (edges),
@@ -159,6 +182,8 @@ class Simulation:
                    self.closed, self.contact)
         return self.wv.to_numpy()[0, :, L.V_Q].copy()
 
-    def diagnostics(self) -> dict:
-        snap = self.snapshot()
+    def diagnostics(self, snap: dict | None = None) -> dict:
+        """The diagnostics columns (`diagnostics.COLUMNS`) at the current
+        state, or of `snap` if given (a snapshot of this simulation)."""
+        snap = self.snapshot() if snap is None else snap
         return D.compute(snap, self.scene.material.gamma, self.scene.material.omega0, self.closed)
