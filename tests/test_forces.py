@@ -176,7 +176,7 @@ def make_case(closed, seed):
     h = scene.h
     s = np.arange(n) / n
     # Non-uniform twist, well away from ω0 so the coupling force is sizeable.
-    omega = OMEGA0 + 1.5 + np.sin(2.0 * np.pi * s) + 0.5 * rng.normal(size=n)
+    omega = OMEGA0 + 3.0 + 1.5 * np.sin(2.0 * np.pi * s) + 0.7 * rng.normal(size=n)
     if not closed:
         omega[0], omega[-1] = OMEGA0 - 3.0, OMEGA0 + 4.0   # must not reach the forces
     ref = RefRod(x, omega, h, closed, rng)
