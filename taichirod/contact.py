@@ -1,25 +1,57 @@
-"""Self-contact (paper section 5): repulsive r⁻¹⁰ force between discretization
-points that are not near neighbours along the rod.
+"""Self-contact (paper section 5): a stiff repulsive r⁻¹⁰ law between
+discretization points that are not near neighbours along the rod.
 
-Pair potential U(r) = ε h² (2a/r)^{10} / 10 (ε = strength, a = filament
-radius, so the "charge" is a line density: h per node), force
-−U'(r) r̂ = ε h² (2a)^{10} r^{-11} r̂. Pairs closer than `exclusion` nodes
-along the rod are skipped. This module holds the brute-force O(N²) sum.
+Pair potential (force-shifted so force and energy are continuous at the
+cutoff r_c), with u = r/(2a), a the filament radius:
+
+    U(r) = k h² [φ(u) − φ(u_c) − (u − u_c) φ'(u_c)],  φ(u) = u^{-10}/10,
+    force on i:  k h²/(2a) (u^{-11} − u_c^{-11}) r̂_ij,
+
+"charge" h per node (a line density), k = strength·Γ⁻¹/a³ (the bending
+energy density of curvature 1/a per unit length). Pairs fewer than
+`exclusion` nodes apart along the rod are skipped.
+
+Neighbours come from a spatial hash rebuilt from the stage positions in
+every RK stage: cell size r_c, a counting sort of the nodes into M = 2^k ≥ 2N
+buckets (serial per rod, so bucket order is node order and the force sums
+are deterministic), then each node visits the 27 cells around it and keeps
+entries whose cell matches (hash collisions cost a check, never a double
+count). Cost O(N) per stage.
+
+`cells` (i32, (B, K)) holds per rod: bucket starts [0, M], then the sorted
+node list [M+1, M+1+N), then each node's cell (3 ints) from M+1+N on.
 """
 
 import taichi as ti
 
 from . import layout as L
 
+HASH_P = (73856093, 19349663, 83492791)
+
+
+def hash_buckets(n: int) -> int:
+    m = 1
+    while m < 2 * n:
+        m *= 2
+    return m
+
+
+def cells_size(n: int) -> int:
+    m = hash_buckets(n)
+    return m + 1 + n + 3 * n
+
 
 @ti.func
-def pair_force(r, a2, eps_h2):
-    """(force on the first point, pair energy) for separation vector r."""
-    d2 = r.dot(r)
-    s2 = a2 / d2
-    s10 = s2 * s2 * s2 * s2 * s2
-    energy = eps_h2 * s10 / 10.0
-    return (eps_h2 * s10 / d2) * r, energy
+def pair_force(r, two_a, rc, kh2):
+    """(force on the first point, pair energy) for separation vector r, |r| < r_c."""
+    d = r.norm()
+    u = d / two_a
+    uc = rc / two_a
+    inv_u10 = 1.0 / (u ** 10)
+    inv_uc10 = 1.0 / (uc ** 10)
+    energy = kh2 * (inv_u10 / 10.0 - inv_uc10 / 10.0 + (u - uc) * inv_uc10 / uc)
+    fmag = kh2 / two_a * (inv_u10 / u - inv_uc10 / uc)
+    return (fmag / d) * r, energy
 
 
 @ti.func
@@ -31,20 +63,195 @@ def arc_separation(i, j, n, closed: ti.template()):
 
 
 @ti.func
-def contact_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), B, n, closed: ti.template()):
-    for b, i in ti.ndrange(B, n):
-        a = par[b, L.P_CRAD]
-        h = par[b, L.P_H]
-        a2 = 4.0 * a * a
-        eps_h2 = par[b, L.P_CSTR] * h * h
-        excl = ti.cast(par[b, L.P_CEXCL], ti.i32)
-        xi = wv[b, i, L.V_XS]
-        f = ti.Vector([0.0, 0.0, 0.0])
-        en = 0.0
-        for j in range(n):
-            if arc_separation(i, j, n, closed) > excl:
-                df, de = pair_force(xi - wv[b, j, L.V_XS], a2, eps_h2)
+def cell_of(p, rc):
+    return ti.Vector([ti.cast(ti.floor(p[0] / rc), ti.i32), ti.cast(ti.floor(p[1] / rc), ti.i32),
+                      ti.cast(ti.floor(p[2] / rc), ti.i32)])
+
+
+@ti.func
+def bucket_of(c, m):
+    hsh = (c[0] * HASH_P[0]) ^ (c[1] * HASH_P[1]) ^ (c[2] * HASH_P[2])
+    return hsh & (m - 1)
+
+
+@ti.func
+def table_size(n):
+    m = 1
+    while m < 2 * n:
+        m *= 2
+    return m
+
+
+@ti.func
+def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), B, n):
+    """Counting sort of the stage positions V_XS into hash buckets (serial per rod)."""
+    for b in range(B):
+        m = table_size(n)
+        rc = par[b, L.P_CCUT]
+        base_list = m + 1
+        base_cell = m + 1 + n
+        for k in range(m + 1):
+            cells[b, k] = 0
+        for i in range(n):
+            c = cell_of(wv[b, i, L.V_XS], rc)
+            cells[b, base_cell + 3 * i] = c[0]
+            cells[b, base_cell + 3 * i + 1] = c[1]
+            cells[b, base_cell + 3 * i + 2] = c[2]
+            cells[b, bucket_of(c, m) + 1] += 1
+        for k in range(m):
+            cells[b, k + 1] += cells[b, k]
+        # fill in node order; use the list slots of each bucket as a cursor
+        for i in range(n):
+            c = ti.Vector([cells[b, base_cell + 3 * i], cells[b, base_cell + 3 * i + 1],
+                           cells[b, base_cell + 3 * i + 2]])
+            k = bucket_of(c, m)
+            pos = cells[b, k]
+            cells[b, k] += 1
+            cells[b, base_list + pos] = i
+        # the starts were advanced to the ends: shift back
+        for kk in range(m):
+            k = m - kk
+            cells[b, k] = cells[b, k - 1]
+        cells[b, 0] = 0
+
+
+@ti.func
+def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.template(), b, i, n,
+                        closed: ti.template()):
+    """(force, half pair energy, pair count, Σ j) of node i from its hash neighbours."""
+    m = table_size(n)
+    a = par[b, L.P_CRAD]
+    rc = par[b, L.P_CCUT]
+    kh2 = par[b, L.P_CSTR] * par[b, L.P_H] * par[b, L.P_H]
+    excl = ti.cast(par[b, L.P_CEXCL], ti.i32)
+    base_list = m + 1
+    base_cell = m + 1 + n
+    xi = wv[b, i, L.V_XS]
+    ci = ti.Vector([cells[b, base_cell + 3 * i], cells[b, base_cell + 3 * i + 1], cells[b, base_cell + 3 * i + 2]])
+    f = ti.Vector([0.0, 0.0, 0.0])
+    en = 0.0
+    count = 0
+    jsum = 0
+    for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+        c = ci + ti.Vector([dx, dy, dz])
+        k = bucket_of(c, m)
+        for q in range(cells[b, k], cells[b, k + 1]):
+            j = cells[b, base_list + q]
+            same = (cells[b, base_cell + 3 * j] == c[0] and cells[b, base_cell + 3 * j + 1] == c[1]
+                    and cells[b, base_cell + 3 * j + 2] == c[2])
+            if same and arc_separation(i, j, n, closed) > excl:
+                r = xi - wv[b, j, L.V_XS]
+                if r.dot(r) < rc * rc:
+                    df, de = pair_force(r, 2.0 * a, rc, kh2)
+                    f += df
+                    en += 0.5 * de
+                    count += 1
+                    jsum += j
+    return f, en, count, jsum
+
+
+@ti.func
+def brute_node_contact(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
+    """The same sum over all j (O(N) per node): the reference for the hash."""
+    a = par[b, L.P_CRAD]
+    rc = par[b, L.P_CCUT]
+    kh2 = par[b, L.P_CSTR] * par[b, L.P_H] * par[b, L.P_H]
+    excl = ti.cast(par[b, L.P_CEXCL], ti.i32)
+    xi = wv[b, i, L.V_XS]
+    f = ti.Vector([0.0, 0.0, 0.0])
+    en = 0.0
+    count = 0
+    jsum = 0
+    for j in range(n):
+        if arc_separation(i, j, n, closed) > excl:
+            r = xi - wv[b, j, L.V_XS]
+            if r.dot(r) < rc * rc:
+                df, de = pair_force(r, 2.0 * a, rc, kh2)
                 f += df
                 en += 0.5 * de
+                count += 1
+                jsum += j
+    return f, en, count, jsum
+
+
+@ti.func
+def contact_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), B, n,
+                   closed: ti.template()):
+    """Contact force on every node from the stage positions (slot V_FC)."""
+    build_hash(wv, par, cells, B, n)
+    for b, i in ti.ndrange(B, n):
+        f, en, _c, _s = hashed_node_contact(wv, par, cells, b, i, n, closed)
         wv[b, i, L.V_FC] = f
         ws[b, i, L.S_DEN] = en
+
+
+VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
+VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
+SCA2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+INT2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
+
+
+@ti.kernel
+def contact_probe(x: VEC2, wv: VEC3, par: SCA2, cells: INT2, force: VEC2, energy: SCA2, count: INT2,
+                  jsum: INT2, use_hash: ti.i32, closed: ti.template()):
+    """Contact forces, energies and the pairs found (count, Σ j per node) at
+    positions x, by the hash or by brute force (tests and benchmarks)."""
+    B = x.shape[0]
+    n = x.shape[1]
+    for b, i in ti.ndrange(B, n):
+        wv[b, i, L.V_XS] = x[b, i]
+    if use_hash:
+        build_hash(wv, par, cells, B, n)
+    for b, i in ti.ndrange(B, n):
+        f = ti.Vector([0.0, 0.0, 0.0])
+        en = 0.0
+        c = 0
+        s = 0
+        if use_hash:
+            f, en, c, s = hashed_node_contact(wv, par, cells, b, i, n, closed)
+        else:
+            f, en, c, s = brute_node_contact(wv, par, b, i, n, closed)
+        force[b, i] = f
+        energy[b, i] = en
+        count[b, i] = c
+        jsum[b, i] = s
+
+
+@ti.kernel
+def min_distance_rows(x: VEC2, excl: ti.i32, rows: SCA2, closed: ti.template()):
+    """rows[b, i] = min over j more than `excl` nodes away of |x_i − x_j|."""
+    B = x.shape[0]
+    n = x.shape[1]
+    for b, i in ti.ndrange(B, n):
+        best = 1e300
+        for j in range(n):
+            if arc_separation(i, j, n, closed) > excl:
+                best = ti.min(best, (x[b, i] - x[b, j]).norm())
+        rows[b, i] = best
+
+
+def probe(x, radius: float, strength: float = 1.0, cutoff: float = 1.5, exclusion_nodes: int = 3, h: float = 1.0,
+          gamma: float = 1.0, closed: bool = True, use_hash: bool = True):
+    """Contact forces of one rod at NumPy positions x (N, 3), by the hash or
+    by brute force: returns dict(force (N,3), energy (N,), count (N,), jsum (N,))."""
+    import numpy as np
+
+    from .runtime import init_taichi
+
+    init_taichi()
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    n = len(x)
+    par = np.zeros((1, L.NP))
+    par[0, L.P_H] = h
+    par[0, L.P_CRAD] = radius
+    par[0, L.P_CSTR] = strength / (gamma * radius ** 3)
+    par[0, L.P_CEXCL] = exclusion_nodes
+    par[0, L.P_CCUT] = cutoff * 2.0 * radius
+    wv = ti.Vector.ndarray(3, ti.f64, shape=(1, n, L.NV))
+    cells = np.zeros((1, cells_size(n)), dtype=np.int32)
+    force = np.zeros((1, n, 3))
+    energy = np.zeros((1, n))
+    count = np.zeros((1, n), dtype=np.int32)
+    jsum = np.zeros((1, n), dtype=np.int32)
+    contact_probe(x[None], wv, par, cells, force, energy, count, jsum, int(use_hash), closed)
+    return {"force": force[0], "energy": energy[0], "count": count[0], "jsum": jsum[0]}

@@ -30,7 +30,7 @@ from .tridiagonal import constraint_force, node_mass, solve_rod
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
-SCA1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+INT2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
 SCA2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 SCA3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 
@@ -249,7 +249,7 @@ def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
 
 
 @ti.kernel
-def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: SCA1,
+def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
                    dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
     """n RK4 steps in one launch, every loop serial."""
     ti.loop_config(serialize=True)
@@ -260,7 +260,7 @@ def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3
 
 
 @ti.kernel
-def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: SCA1,
+def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
                    dt: ti.f64, s: ti.i32, closed: ti.template(), contact: ti.template()):
     """One RK4 stage with parallel loops over (rod, node)."""
     rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, closed, contact)
@@ -273,7 +273,7 @@ def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA
 
 
 @ti.kernel
-def evaluate(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: SCA1,
+def evaluate(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
              closed: ti.template(), contact: ti.template()):
     """Stage derivatives, forces and tension at the current state (no step)."""
     ti.loop_config(serialize=True)

@@ -58,4 +58,5 @@ P_T = 6       # time
 P_CRAD = 7    # contact radius a (0: no contact)
 P_CSTR = 8    # contact strength
 P_CEXCL = 9   # contact exclusion, in nodes along the rod
-NP = 10
+P_CCUT = 10   # contact cutoff distance r_c (= hash cell size)
+NP = 11

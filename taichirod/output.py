@@ -24,16 +24,35 @@ import meshio
 import numpy as np
 
 from .diagnostics import COLUMNS
+from .errors import UserError
 
 
 def atomic_write_text(path: Path, text: str) -> None:
+    """Write `text` to a temporary name in the same folder, fsync, rename."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def is_temp_name(name: str) -> bool:
+    """A temporary file of the atomic writers (`.<name>.tmp<pid>[.vtu]`)."""
+    return name.startswith(".") and ".tmp" in name
 
 
 def edge_cells(n: int, closed: bool) -> np.ndarray:
@@ -68,8 +87,13 @@ def snapshot_mesh(snap: dict, closed: bool) -> meshio.Mesh:
 def write_vtu(path: Path, snap: dict, closed: bool) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.vtu")
-    meshio.write(tmp, snapshot_mesh(snap, closed), file_format="vtu", binary=True)
-    os.replace(tmp, path)
+    try:
+        meshio.write(tmp, snapshot_mesh(snap, closed), file_format="vtu", binary=True)
+        _fsync_file(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def pvd_text(entries: list[tuple[float, str]]) -> str:
@@ -91,9 +115,18 @@ def read_pvd(path: Path) -> list[tuple[float, str]]:
 
 
 class OutputWriter:
-    """Writes one run's folder: <name>.pvd, frames/, diagnostics.csv, scene.toml."""
+    """Writes one run's folder: <name>.pvd, frames/, diagnostics.csv, scene.toml.
 
-    def __init__(self, out_dir: Path, name: str, closed: bool, resume: bool = False):
+    Per output time: the VTU (atomic), then the PVD listing it (atomic), then
+    the diagnostics row (flushed). A crash at any point leaves a PVD that
+    lists only complete frames and a CSV whose rows are all complete.
+
+    `resume_state` (an earlier `state()`, from a checkpoint) reopens the folder
+    where that state left it: PVD entries and CSV rows after it, and frame
+    files beyond it, are removed, then writing continues.
+    """
+
+    def __init__(self, out_dir: Path, name: str, closed: bool, resume_state: dict | None = None):
         self.out = Path(out_dir)
         self.name = name
         self.closed = closed
@@ -102,15 +135,64 @@ class OutputWriter:
         self.pvd_path = self.out / f"{name}.pvd"
         self.csv_path = self.out / "diagnostics.csv"
         self.entries: list[tuple[float, str]] = []
-        if resume and self.pvd_path.exists():
-            self.entries = read_pvd(self.pvd_path)
-        new_csv = not (resume and self.csv_path.exists())
-        self._csv_fh = open(self.csv_path, "w" if new_csv else "a", newline="", encoding="utf-8")
-        self._csv = csv.writer(self._csv_fh)
-        if new_csv:
+        self.csv_rows = 0
+        self.remove_temp_files()
+        if resume_state is None:
+            self._csv_fh = open(self.csv_path, "w", newline="", encoding="utf-8")
+            self._csv = csv.writer(self._csv_fh)
             self._csv.writerow(COLUMNS)
             self._csv_fh.flush()
+        else:
+            self._restore(resume_state)
+            self._csv_fh = open(self.csv_path, "a", newline="", encoding="utf-8")
+            self._csv = csv.writer(self._csv_fh)
 
+    # -- state (for checkpoints) ----------------------------------------------
+    def state(self) -> dict:
+        """What a checkpoint needs to reopen the folder exactly here."""
+        if not self._csv_fh.closed:
+            self._csv_fh.flush()
+            os.fsync(self._csv_fh.fileno())
+        return {"entries": [(float(t), f) for t, f in self.entries], "csv_rows": self.csv_rows,
+                "csv_bytes": self.csv_path.stat().st_size}
+
+    def _restore(self, state: dict) -> None:
+        entries = [(float(t), str(f)) for t, f in state["entries"]]
+        missing = [f for _, f in entries if not (self.out / f).is_file()]
+        if missing:
+            raise UserError(f"--resume: {self.out} lacks frame {missing[0]} listed in the checkpoint: "
+                            f"the folder was changed after the checkpoint; rerun with --force")
+        nbytes, nrows = int(state["csv_bytes"]), int(state["csv_rows"])
+        if not self.csv_path.is_file() or self.csv_path.stat().st_size < nbytes:
+            raise UserError(f"--resume: {self.csv_path} is shorter than at the checkpoint "
+                            f"({nbytes} bytes): the folder was changed after it; rerun with --force")
+        # 1. the PVD lists exactly the checkpoint's frames (never a frame about to go)
+        self.entries = entries
+        atomic_write_text(self.pvd_path, pvd_text(self.entries))
+        # 2. frames written after the checkpoint
+        keep = {Path(f).name for _, f in entries}
+        for f in self.frames_dir.iterdir():
+            if f.name not in keep and f.name.startswith(f"{self.name}_") and f.suffix == ".vtu":
+                f.unlink()
+        # 3. CSV rows written after the checkpoint
+        with open(self.csv_path, "r+b") as fh:
+            fh.truncate(nbytes)
+            fh.seek(0)
+            lines = fh.read().decode("utf-8").splitlines()
+            os.fsync(fh.fileno())
+        if len(lines) != nrows + 1 or (lines and lines[0].split(",") != list(COLUMNS)):
+            raise UserError(f"--resume: {self.csv_path} does not match the checkpoint ({len(lines) - 1} rows, "
+                            f"expected {nrows}): the folder was changed after it; rerun with --force")
+        self.csv_rows = nrows
+
+    def remove_temp_files(self) -> None:
+        """Temporary files a killed writer left behind."""
+        for folder in (self.out, self.frames_dir):
+            for f in folder.iterdir():
+                if f.is_file() and is_temp_name(f.name):
+                    f.unlink()
+
+    # -- writing ---------------------------------------------------------------
     @property
     def frame_count(self) -> int:
         return len(self.entries)
@@ -129,9 +211,12 @@ class OutputWriter:
     def write_row(self, diag: dict) -> None:
         self._csv.writerow([_fmt(diag[c]) for c in COLUMNS])
         self._csv_fh.flush()
+        self.csv_rows += 1
 
     def close(self) -> None:
         if not self._csv_fh.closed:
+            self._csv_fh.flush()
+            os.fsync(self._csv_fh.fileno())
             self._csv_fh.close()
 
 
@@ -141,9 +226,12 @@ def _fmt(v) -> str:
 
 
 def read_diagnostics(path: Path) -> dict[str, np.ndarray]:
-    """diagnostics.csv as a dict of column arrays."""
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
+    """diagnostics.csv as a dict of column arrays (a last line without its
+    line end, from a writer killed mid-row, is ignored)."""
+    text = Path(path).read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = [r for r in csv.reader(text.splitlines()) if r]
     header, body = rows[0], rows[1:]
     data = np.array([[float(v) for v in r] for r in body], dtype=float).reshape(len(body), len(header))
     return {k: data[:, i] for i, k in enumerate(header)}

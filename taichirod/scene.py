@@ -72,6 +72,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "eta1": Key("float", 1.0, "translational drag η1", _nonneg, ">= 0"),
         "eta2": Key("float", 1.0, "twist (spin) damping η2 of the intrinsic spin", _nonneg, ">= 0"),
     },
+    "contact": {
+        "enabled": Key("bool", False, "self-contact r⁻¹⁰ repulsion through a spatial hash"),
+        "radius": Key("float_or_auto", AUTO, "filament radius a; 'auto' = 2.5 edge lengths (the paper: 2–3)",
+                      _pos, "> 0"),
+        "strength": Key("float", 1.0, "pair strength k in units of Γ⁻¹/a³", _pos, "> 0"),
+        "cutoff": Key("float", 1.5, "cutoff distance in units of 2a (potential force-shifted there)",
+                      lambda v: v > 1.0, "> 1"),
+        "exclusion": Key("float", 3.0, "pairs closer than exclusion·2a in arclength are skipped",
+                         lambda v: v >= 0.5, ">= 0.5"),
+    },
     "run": {
         "t_end": Key("float", 10.0, "end time", _pos, "> 0"),
         "dt": Key("float_or_auto", AUTO, "time step, or 'auto' (stable estimate from h and Γ)", _pos, "> 0"),
@@ -145,6 +155,7 @@ class Scene:
     material: Section
     twist: Section
     drag: Section
+    contact: Section
     run: Section
     source: str = field(default="", compare=False)
 
@@ -157,6 +168,16 @@ class Scene:
         """Edge length at t = 0."""
         n_edges = self.rod.nodes if self.closed else self.rod.nodes - 1
         return self.rod.length / n_edges
+
+    @property
+    def contact_radius(self) -> float:
+        r = self.contact.radius
+        return 2.5 * self.h if r == AUTO else float(r)
+
+    @property
+    def contact_exclusion_nodes(self) -> int:
+        """Pairs at most this many nodes apart along the rod are skipped."""
+        return int(math.ceil(self.contact.exclusion * 2.0 * self.contact_radius / self.h - 1e-9))
 
     def as_dict(self) -> dict:
         out = {"name": self.name}
@@ -269,6 +290,12 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
         **{sec: Section(tuple(resolved[sec].items())) for sec in SCHEMA if sec},
         source=source,
     )
+    if scene.contact.enabled:
+        excl = scene.contact_exclusion_nodes
+        room = scene.rod.nodes // 2 if closed else scene.rod.nodes - 1
+        if excl >= room - 1:
+            raise SceneError("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
+                                          f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
     if run["dt"] != AUTO:
         limit = stable_dt_estimate(scene)
         if run["dt"] > 4.0 * limit:
@@ -284,6 +311,13 @@ def stable_dt_estimate(scene: Scene) -> float:
     s = scene.run.dt_safety
     dt = s * h * h * math.sqrt(scene.material.gamma)
     dt = min(dt, 1.0 * h)
+    if scene.contact.enabled:
+        # contact stiffness per node near u = 1: ω_c² ≈ 5.5 k/a, k = strength·Γ⁻¹/a³;
+        # RK4 needs ω dt < 2.8; strands pressed to 0.8·2a are 14.5× stiffer (ω ×3.8),
+        # so keep ω_c·dt ≤ 0.5
+        a = scene.contact_radius
+        omega_c = math.sqrt(5.5 * scene.contact.strength / scene.material.gamma) / (a * a)
+        dt = min(dt, 0.5 / omega_c)
     eta = max(scene.drag.eta1, scene.drag.eta2)
     if eta > 0:
         dt = min(dt, 1.0 / eta)

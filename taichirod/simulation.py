@@ -16,6 +16,7 @@ import taichi as ti
 from . import diagnostics as D
 from . import integrator as I
 from . import layout as L
+from .contact import cells_size, min_distance_rows
 from .initial import initial_centreline, initial_twist
 from .runtime import init_taichi
 from .scene import AUTO, Scene, stable_dt_estimate
@@ -51,14 +52,19 @@ class Simulation:
         p[0, L.P_OMEGA0] = scene.material.omega0
         p[0, L.P_ETA1] = scene.drag.eta1
         p[0, L.P_ETA2] = scene.drag.eta2
+        a = scene.contact_radius
+        p[0, L.P_CRAD] = a
+        p[0, L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
+        p[0, L.P_CEXCL] = scene.contact_exclusion_nodes
+        p[0, L.P_CCUT] = scene.contact.cutoff * 2.0 * a
         self.par.from_numpy(p)
-        self.contact = False
         x = initial_centreline(scene)
         omega = initial_twist(scene)
         self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(len(x)), project=True)
 
     # -- memory -------------------------------------------------------------
     def _alloc(self, n: int):
+        self.contact = bool(self.scene.contact.enabled)
         self.n = n
         self.x = ti.Vector.ndarray(3, ti.f64, shape=(1, n))
         self.v = ti.Vector.ndarray(3, ti.f64, shape=(1, n))
@@ -68,7 +74,7 @@ class Simulation:
         self.ws = ti.ndarray(ti.f64, shape=(1, n, L.NS))
         self.wv.fill(0.0)
         self.ws.fill(0.0)
-        self.cells = ti.ndarray(ti.i32, shape=(1,))
+        self.cells = ti.ndarray(ti.i32, shape=(1, cells_size(n) if self.contact else 1))
         if not hasattr(self, "par"):
             self.par = ti.ndarray(ti.f64, shape=(1, L.NP))
 
@@ -174,7 +180,14 @@ class Simulation:
         }
         if self.contact:
             snap["contact_energy"] = float(np.sum(ws[:, L.S_DEN]))
+        snap["min_distance"] = self.min_distance()
         return snap
+
+    def min_distance(self) -> float:
+        """Smallest distance between points more than the contact exclusion apart."""
+        rows = np.zeros((1, self.n))
+        min_distance_rows(self.x, self.scene.contact_exclusion_nodes, rows, self.closed)
+        return float(rows.min())
 
     def forces(self) -> np.ndarray:
         """Node forces q (everything but tension) at the current state."""

@@ -58,31 +58,33 @@ def coiled_ring(t):
                      a * np.sin(5 * t) + 0.15 * np.cos(3 * t)], axis=-1)
 
 
-def gauss_writhe_quadrature(x_of_t, dx_of_t, m, block=250):
-    """Eq. 14 of the paper on the smooth curve X(t), t in [0, 2pi):
+def gauss_writhe_quadrature(x_of_t, dx_of_t, m, a=0.0, b=TWO_PI, block=250):
+    """Eq. 14 of the paper on the smooth curve X(t), t in [a, b]:
 
         Wr = 1/(4 pi) ∫∫ (X'(t') x X'(t)) . (X(t') - X(t)) / |X(t') - X(t)|^3 dt' dt
 
     (the integral is parametrisation invariant, so the analytic derivative
-    replaces T ds). The integrand is periodic, continuous and -> 0 on the
-    diagonal (it behaves like |t - t'|), so the periodic trapezoid rule on an
-    m x m grid with the diagonal set to 0 converges as O(h^2). Vectorised in
-    row blocks of `block` x m."""
-    t = _circle_param(m)
+    replaces T ds). The integrand is continuous and -> 0 on the diagonal (it
+    behaves like |t - t'| there), so the midpoint rule on an m x m grid with
+    the diagonal set to 0 converges as O(h^2), both for a closed curve
+    ([0, 2 pi), periodic) and for an open arc. Vectorised in row blocks of
+    `block` x m."""
+    h = (b - a) / m
+    t = a + (np.arange(m) + 0.5) * h
     x, dx = x_of_t(t), dx_of_t(t)
     total = 0.0
-    for a in range(0, m, block):
-        b = min(m, a + block)
-        rows = np.arange(a, b)
-        sep = x[None, :, :] - x[a:b, None, :]          # X(t') - X(t); t = row
-        cr = np.cross(dx[None, :, :], dx[a:b, None, :])  # X'(t') x X'(t)
+    for lo in range(0, m, block):
+        hi = min(m, lo + block)
+        rows = np.arange(lo, hi)
+        sep = x[None, :, :] - x[lo:hi, None, :]          # X(t') - X(t); t = row
+        cr = np.cross(dx[None, :, :], dx[lo:hi, None, :])  # X'(t') x X'(t)
         num = np.einsum("ijk,ijk->ij", cr, sep)
         d2 = np.einsum("ijk,ijk->ij", sep, sep)
-        d2[rows - a, rows] = 1.0
+        d2[rows - lo, rows] = 1.0
         f = num / d2 ** 1.5
-        f[rows - a, rows] = 0.0
+        f[rows - lo, rows] = 0.0
         total += math.fsum(f.sum(axis=1))
-    return total * (TWO_PI / m) ** 2 / (4.0 * math.pi)
+    return total * h * h / (4.0 * math.pi)
 
 
 def _rodrigues(v, axis, c, s):
@@ -211,6 +213,30 @@ def test_trefoil_writhe_converges_second_order(trefoil_quadrature):
     err = [taichirod.writhe(trefoil(_circle_param(n))) - trefoil_quadrature for n in (250, 500)]
     ratio = err[0] / err[1]
     assert 3.6 < ratio < 4.4, (err, ratio)
+
+
+def test_open_trefoil_arc_writhe_matches_gauss_integral():
+    # Law: for an open curve eq. 14 is still well defined (no longer
+    # topological); the inscribed open polyline converges to it as O(h^2).
+    # Arc t in [0, 4 pi / 3] of the trefoil, N = 400 points including both
+    # ends. Tolerance 1e-3 (measured: polyline -1.176718, quadrature
+    # -1.176811 (M = 2000; M = 1000 differs by 5.7e-7), error 9.3e-5).
+    # The same points read as a closed polygon give a different value
+    # (measured +0.48), so this also checks that closed=False is honoured.
+    a, b = 0.0, 2.0 * TWO_PI / 3.0
+    q_coarse = gauss_writhe_quadrature(trefoil, trefoil_deriv, 1000, a, b)
+    q_fine = gauss_writhe_quadrature(trefoil, trefoil_deriv, 2000, a, b)
+    assert abs(q_coarse - q_fine) < 1e-4, (q_coarse, q_fine)
+    pts = trefoil(np.linspace(a, b, 400))
+    wr_open = taichirod.writhe(pts, closed=False)
+    assert abs(wr_open - q_fine) < 1e-3, (wr_open, q_fine)
+    assert abs(taichirod.writhe(pts, closed=True) - wr_open) > 0.5
+    # Closing the polyline explicitly (repeating the first point) gives the
+    # closed polygon's writhe: same segments, the extra vertex pair is
+    # adjacent and contributes 0. Tolerance 1e-12 (measured exactly 0.0).
+    closed_pts = trefoil(_circle_param(300))
+    assert abs(taichirod.writhe(np.vstack([closed_pts, closed_pts[:1]]), closed=False)
+               - taichirod.writhe(closed_pts)) < 1e-12
 
 
 def test_writhe_mirror_and_reversal():

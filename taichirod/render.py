@@ -1,0 +1,595 @@
+"""`taichirod render OUT`: offscreen pyvista pictures of a run, from its output folder alone.
+
+The rod is drawn as a tube around the centreline stored in the VTU frames,
+coloured by one field:
+
+    twist     -> point data `twist_density` (ω)
+    tension   -> point data `tension`
+    curvature -> point data `curvature`
+    speed     -> |`velocity`|
+
+What stays fixed over the whole run, so frames can be compared and a movie
+does not flicker:
+  * the colour range (min..max of the field over every frame; signed fields
+    whose values take both signs get a symmetric range and a diverging map),
+  * the camera (framing the bounding box of every frame, grown by the tube
+    radius; a fixed oblique, top or side view),
+  * the tube radius: `contact.radius` from OUT/scene.toml when that scene has
+    a [contact] section with `enabled = true`, else 1% of the diagonal of the
+    bounding box of all frames (or `--radius`).
+
+Outputs (defaults inside OUT): a movie (`--movie [FILE.mp4|FILE.gif]`, mp4
+through imageio-ffmpeg/libx264, gif through imageio's pillow plugin), a
+single frame (`--frame K` -> OUT/frame_KKKKK.png) and a panel of snapshots
+at chosen times, the nearest frame to each (`--panel t1,t2,...` ->
+OUT/panel.png, each panel labelled "t = ..."), like the paper's Figs. 4, 5
+and 8. With none of these options a movie OUT/movie.mp4 is written.
+
+Rendering is deterministic: no multisampling / FXAA / depth peeling, and one
+fixed theme (not pyvista's global theme), so the same frame rendered twice
+gives identical pixels (the tests check it).
+
+Nothing here imports pyvista, imageio or meshio at module import time, so
+`taichirod --help` stays fast; `load_run` (shared with `plots`) reads the
+folder with meshio only.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+FIELDS = {
+    # name: (VTU point array, colour-bar title, signed)
+    "twist": ("twist_density", "twist density omega", True),
+    "tension": ("tension", "tension", True),
+    "curvature": ("curvature", "curvature kappa", False),
+    "speed": ("velocity", "speed |v|", False),
+}
+VIEWS = {
+    # camera direction (from the focal point towards the eye) and view-up
+    "oblique": ((0.5, -1.0, 0.8), (0.0, 0.0, 1.0)),
+    "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "side": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+}
+DEFAULT_SIZE = (800, 600)
+DEFAULT_PANEL_SIZE = (400, 360)
+RADIUS_FRACTION = 0.01
+BACKGROUND = "white"
+FOREGROUND = "black"
+VIEW_ANGLE = 30.0  # degrees (VTK's default)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+@dataclass
+class Frame:
+    t: float
+    points: np.ndarray          # (n, 3)
+    closed: bool
+    point_data: dict = field(default_factory=dict)
+
+    def scalar(self, name: str) -> np.ndarray:
+        """Point field for a FIELDS key (speed = |velocity|)."""
+        array = FIELDS[name][0]
+        v = self.point_data[array]
+        return np.linalg.norm(v, axis=1) if name == "speed" else np.asarray(v, dtype=float).reshape(-1)
+
+    def arclength(self) -> np.ndarray:
+        """s at every node (from node 0), and for a closed rod one more entry: L, back at node 0."""
+        x = self.points
+        if self.closed:
+            x = np.vstack([x, x[:1]])
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
+
+
+@dataclass
+class Run:
+    out: Path
+    pvd: Path
+    times: np.ndarray
+    files: list
+    scene: dict
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def frame(self, k: int, arrays=None) -> Frame:
+        return read_frame(self.out / self.files[k], self.times[k], arrays)
+
+    def frames(self, arrays=None, indices=None):
+        for k in (range(len(self)) if indices is None else indices):
+            yield self.frame(k, arrays)
+
+
+def load_run(out) -> Run:
+    """Open an output folder: its PVD index (times + frame files) and scene.toml (optional).
+
+    Raises UserError (one line) when OUT is not a readable output folder."""
+    from .output import read_pvd
+
+    out = Path(out)
+    if not out.exists():
+        raise UserError(f"{out}: no such output folder")
+    if not out.is_dir():
+        raise UserError(f"{out}: not a folder (expected a taichirod output folder)")
+    scene = _read_scene(out)
+    pvds = sorted(out.glob("*.pvd"))
+    name = scene.get("name")
+    if name and (out / f"{name}.pvd").exists():
+        pvd = out / f"{name}.pvd"
+    elif len(pvds) == 1:
+        pvd = pvds[0]
+    elif not pvds:
+        raise UserError(f"{out}: not a taichirod output folder (no <name>.pvd index)")
+    else:
+        raise UserError(f"{out}: several .pvd indexes and no scene.toml name to choose one")
+    try:
+        entries = read_pvd(pvd)
+    except Exception as exc:  # noqa: BLE001 - any parse failure is the user's broken folder
+        raise UserError(f"{pvd}: cannot read the PVD index ({_one_line(exc)})") from None
+    if not entries:
+        raise UserError(f"{pvd}: the PVD index lists no frames")
+    missing = [f for _, f in entries if not (out / f).is_file()]
+    if missing:
+        raise UserError(f"{out}: {len(missing)} frame file(s) listed in {pvd.name} are missing, e.g. {missing[0]}")
+    times = np.array([t for t, _ in entries], dtype=float)
+    return Run(out=out, pvd=pvd, times=times, files=[f for _, f in entries], scene=scene)
+
+
+def read_frame(path: Path, t: float, arrays=None) -> Frame:
+    import meshio
+
+    try:
+        mesh = meshio.read(path)
+    except Exception as exc:  # noqa: BLE001
+        raise UserError(f"{path}: cannot read the VTU frame ({_one_line(exc)})") from None
+    points = np.asarray(mesh.points, dtype=float)
+    if points.ndim != 2 or points.shape[0] < 2:
+        raise UserError(f"{path}: a frame needs at least 2 points")
+    n_lines = sum(len(c.data) for c in mesh.cells if c.type == "line")
+    closed = n_lines == len(points) and len(points) > 2
+    wanted = list(mesh.point_data) if arrays is None else list(arrays)
+    pd = {}
+    for a in wanted:
+        if a not in mesh.point_data:
+            raise UserError(f"{path}: point data {a!r} missing (has {', '.join(mesh.point_data) or 'none'})")
+        pd[a] = np.asarray(mesh.point_data[a], dtype=float)
+    return Frame(t=float(t), points=points, closed=closed, point_data=pd)
+
+
+def _read_scene(out: Path) -> dict:
+    p = out / "scene.toml"
+    if not p.is_file():
+        return {}
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"{p}: not valid TOML ({_one_line(exc)})") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    s = str(exc).strip().splitlines()
+    return (s[0] if s else type(exc).__name__)[:200]
+
+
+def contact_radius(scene: dict) -> float | None:
+    """`contact.radius` when the scene has [contact] with enabled = true (read defensively)."""
+    c = scene.get("contact")
+    if not isinstance(c, dict) or c.get("enabled") is not True:
+        return None
+    r = c.get("radius")
+    if isinstance(r, (int, float)) and not isinstance(r, bool) and math.isfinite(r) and r > 0:
+        return float(r)
+    return None
+
+
+# --------------------------------------------------------------------------- run-wide settings
+
+
+@dataclass
+class Style:
+    field: str
+    clim: tuple
+    cmap: str
+    radius: float
+    bounds: np.ndarray          # (3, 2) min/max per axis, tube radius included
+    view: str = "oblique"
+    n_sides: int = 20
+
+
+def nearest_frames(times: np.ndarray, wanted) -> list[int]:
+    """Index of the frame nearest to each wanted time (ties -> the earlier frame)."""
+    times = np.asarray(times, dtype=float)
+    return [int(np.argmin(np.abs(times - float(t)))) for t in wanted]
+
+
+def run_style(frames: list[Frame], field_name: str, scene: dict, radius: float | None = None,
+              view: str = "oblique") -> Style:
+    lo = np.min([f.points.min(axis=0) for f in frames], axis=0)
+    hi = np.max([f.points.max(axis=0) for f in frames], axis=0)
+    if radius is None:
+        radius = contact_radius(scene)
+    if radius is None:
+        diag = float(np.linalg.norm(hi - lo))
+        radius = RADIUS_FRACTION * diag if diag > 0 else 0.01
+    values = np.concatenate([f.scalar(field_name) for f in frames])
+    values = values[np.isfinite(values)]
+    vmin, vmax = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    signed = FIELDS[field_name][2]
+    if signed and vmin < 0.0 < vmax:
+        m = max(-vmin, vmax)
+        vmin, vmax, cmap = -m, m, "coolwarm"
+    else:
+        cmap = "viridis"
+    if not vmax > vmin:
+        pad = max(abs(vmax), 1.0) * 1e-6
+        vmin, vmax = vmin - pad, vmax + pad
+    bounds = np.stack([lo - radius, hi + radius], axis=1)
+    return Style(field=field_name, clim=(vmin, vmax), cmap=cmap, radius=float(radius), bounds=bounds, view=view)
+
+
+# --------------------------------------------------------------------------- pyvista
+
+
+def _pyvista():
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        # headless: go straight to EGL instead of VTK trying (and warning about) X first
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    try:
+        import pyvista as pv
+    except ImportError:
+        raise UserError("rendering needs pyvista: pip install 'taichirod[render]'") from None
+    pv.OFF_SCREEN = True
+    return pv
+
+
+def _theme(pv):
+    theme = pv.themes.Theme()
+    theme.background = BACKGROUND
+    theme.font.color = FOREGROUND
+    theme.font.family = "arial"
+    theme.multi_samples = 0
+    theme.anti_aliasing = None
+    theme.smooth_shading = True
+    theme.depth_peeling.enabled = False
+    theme.show_scalar_bar = False
+    return theme
+
+
+def rod_tube(pv, frame: Frame, style: Style):
+    n = len(frame.points)
+    ids = list(range(n)) + ([0] if frame.closed else [])
+    line = pv.PolyData(frame.points.copy(), lines=np.array([len(ids)] + ids))
+    line.point_data["value"] = frame.scalar(style.field)
+    tube = line.tube(radius=style.radius, n_sides=style.n_sides, capping=not frame.closed, scalars=None)
+    tube.set_active_scalars("value")
+    return tube
+
+
+class RodRenderer:
+    """One offscreen window reused for every frame (the tube's data is swapped in place)."""
+
+    def __init__(self, style: Style, size=DEFAULT_SIZE, colorbar: bool = True, font_size: int | None = None):
+        pv = _pyvista()
+        self.pv = pv
+        self.style = style
+        self.size = (int(size[0]), int(size[1]))
+        self.plotter = pv.Plotter(off_screen=True, window_size=list(self.size), theme=_theme(pv),
+                                  lighting="light kit")
+        self.mesh = pv.PolyData()
+        self._actor = None
+        self._colorbar = colorbar
+        self.font_size = font_size or max(9, round(min(self.size) / 40))
+        self._text = None
+        self._set_camera()
+
+    # camera framing the bounding box of all frames (its 8 corners), leaving room for the colour bar
+    def _set_camera(self):
+        st = self.style
+        lo, hi = st.bounds[:, 0], st.bounds[:, 1]
+        centre = 0.5 * (lo + hi)
+        size = max(float(np.linalg.norm(hi - lo)), 1e-12)
+        d, up = VIEWS[st.view]
+        d = np.asarray(d, float) / np.linalg.norm(d)          # focal point -> eye
+        up = np.asarray(up, float)
+        up = up - d * np.dot(up, d)
+        up /= np.linalg.norm(up)
+        right = np.cross(up, d)                                # screen right (the camera looks along -d)
+        w, h = self.size
+        usable = 0.80 if self._colorbar else 0.94             # fraction of the width for the rod
+        margin = 0.90                                          # fraction of the height for the rod
+        tv = math.tan(math.radians(VIEW_ANGLE / 2)) * margin
+        th = math.tan(math.radians(VIEW_ANGLE / 2)) * (w / h) * usable
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        rel = corners - centre
+        cu, cr, cd = rel @ up, rel @ right, rel @ d
+        # centre the projected box (parallel estimate), then back off until every corner is inside
+        mid = centre + up * 0.5 * (cu.max() + cu.min()) + right * 0.5 * (cr.max() + cr.min())
+        rel = corners - mid
+        cu, cr, cd = rel @ up, rel @ right, rel @ d
+        dist = float(max(np.max(np.abs(cu) / tv + cd), np.max(np.abs(cr) / th + cd), 1e-3 * size))
+        # the rod sits in the middle of the part left of the colour bar
+        shift = (1.0 - usable) * dist * math.tan(math.radians(VIEW_ANGLE / 2)) * (w / h)
+        focal = mid + right * shift
+        self.plotter.camera_position = [tuple(focal + d * dist), tuple(focal), tuple(up)]
+        cam = self.plotter.camera
+        cam.view_angle = VIEW_ANGLE
+        near = max(dist - size, 1e-4 * dist)
+        cam.clipping_range = (near, dist + size)
+
+    def _ensure_actor(self):
+        if self._actor is not None:
+            return
+        st = self.style
+        kw = {}
+        if self._colorbar:
+            kw["scalar_bar_args"] = dict(title=FIELDS[st.field][1], vertical=True, position_x=0.85,
+                                         position_y=0.10, width=0.07, height=0.72, n_labels=5, fmt="%.3g",
+                                         color=FOREGROUND, title_font_size=self.font_size,
+                                         label_font_size=max(8, self.font_size - 2))
+        self._actor = self.plotter.add_mesh(self.mesh, scalars="value", clim=st.clim, cmap=st.cmap,
+                                            smooth_shading=True, show_scalar_bar=self._colorbar,
+                                            nan_color="grey", **kw)
+        self._text = self.plotter.add_text("", position=(0.02, 0.91), viewport=True, font_size=self.font_size,
+                                           color=FOREGROUND, name="time")
+
+    def render(self, frame: Frame, label: str | None = None) -> np.ndarray:
+        """RGB image (H, W, 3) uint8 of one frame."""
+        tube = rod_tube(self.pv, frame, self.style)
+        self.mesh.copy_from(tube)
+        self.mesh.set_active_scalars("value")
+        self._ensure_actor()
+        self._text.SetInput(label if label is not None else time_label(frame.t))
+        self._set_camera()  # pyvista may reset the camera on the first render; keep ours
+        self.plotter.render()
+        img = self.plotter.screenshot(None, return_img=True, transparent_background=False)
+        return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
+
+    def colorbar_strip(self, width: int, height: int) -> np.ndarray:
+        """A horizontal colour bar alone (for panels), same colours and range."""
+        pv = self.pv
+        p = pv.Plotter(off_screen=True, window_size=[int(width), int(height)], theme=_theme(pv))
+        st = self.style
+        ref = pv.PolyData(np.zeros((2, 3)) + st.bounds[:, 0])
+        ref.point_data["value"] = np.array(st.clim, float)
+        fs = max(10, round(height / 5))
+        p.add_mesh(ref, scalars="value", clim=st.clim, cmap=st.cmap, show_scalar_bar=True, opacity=0.0,
+                   scalar_bar_args=dict(title=FIELDS[st.field][1], vertical=False, position_x=0.2,
+                                        position_y=0.35, width=0.6, height=0.6, n_labels=5, fmt="%.3g",
+                                        color=FOREGROUND, title_font_size=fs, label_font_size=fs))
+        p.render()
+        img = np.asarray(p.screenshot(None, return_img=True, transparent_background=False))[..., :3]
+        p.close()
+        return np.ascontiguousarray(img, dtype=np.uint8)
+
+    def close(self):
+        self.plotter.close()
+
+
+def time_label(t: float) -> str:
+    return f"t = {t:.4g}"
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def _arrays_for(field_name: str) -> list[str]:
+    return [FIELDS[field_name][0]]
+
+
+def _load_all(run: Run, field_name: str) -> list[Frame]:
+    return list(run.frames(_arrays_for(field_name)))
+
+
+def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path=None, radius=None,
+                 view="oblique", run: Run | None = None, frames=None) -> Path:
+    run = run or load_run(out)
+    n = len(run)
+    if not -n <= k < n:
+        raise UserError(f"--frame {k}: the run has {n} frames (0..{n - 1}, or negative from the end)")
+    k %= n
+    frames = frames if frames is not None else _load_all(run, field_name)
+    style = run_style(frames, field_name, run.scene, radius, view)
+    r = RodRenderer(style, size)
+    try:
+        img = r.render(frames[k])
+    finally:
+        r.close()
+    path = Path(path) if path else run.out / f"frame_{k:05d}.png"
+    _write_png(path, img)
+    return path
+
+
+def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE, cols: int | None = None,
+                 path=None, radius=None, view="oblique", run: Run | None = None, frames=None) -> Path:
+    run = run or load_run(out)
+    times = list(times)
+    if not times:
+        raise UserError("--panel: give at least one time, e.g. --panel 0,1,2.5")
+    idx = nearest_frames(run.times, times)
+    frames = frames if frames is not None else _load_all(run, field_name)
+    style = run_style(frames, field_name, run.scene, radius, view)
+    n = len(idx)
+    cols = cols or math.ceil(math.sqrt(n))
+    if cols < 1:
+        raise UserError("--cols must be at least 1")
+    rows = math.ceil(n / cols)
+    w, h = size
+    r = RodRenderer(style, size, colorbar=False)
+    try:
+        tiles = [r.render(frames[k]) for k in idx]
+        strip = r.colorbar_strip(cols * w, max(60, h // 4))
+    finally:
+        r.close()
+    grid = np.full((rows * h, cols * w, 3), 255, np.uint8)
+    for i, tile in enumerate(tiles):
+        rr, cc = divmod(i, cols)
+        grid[rr * h:(rr + 1) * h, cc * w:(cc + 1) * w] = tile
+    # thin separators between panels
+    for rr in range(1, rows):
+        grid[rr * h, :] = 200
+    for cc in range(1, cols):
+        grid[:, cc * w] = 200
+    img = np.vstack([grid, strip])
+    path = Path(path) if path else run.out / "panel.png"
+    _write_png(path, img)
+    return path
+
+
+def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, fps: float = 20.0, stride: int = 1,
+                 radius=None, view="oblique", progress: bool = True, run: Run | None = None, frames=None) -> Path:
+    run = run or load_run(out)
+    path = Path(path) if path else run.out / "movie.mp4"
+    ext = path.suffix.lower()
+    if ext not in (".mp4", ".gif"):
+        raise UserError(f"--movie {path}: the file must end in .mp4 or .gif")
+    if stride < 1:
+        raise UserError("--stride must be at least 1")
+    if not fps > 0:
+        raise UserError("--fps must be positive")
+    if ext == ".mp4" and (size[0] % 2 or size[1] % 2):
+        raise UserError(f"--size {size[0]}x{size[1]}: an mp4 (yuv420p) needs an even width and height")
+    frames = frames if frames is not None else _load_all(run, field_name)
+    style = run_style(frames, field_name, run.scene, radius, view)
+    chosen = list(range(0, len(frames), stride))
+    try:
+        import imageio.v2 as iio2
+        import imageio.v3 as iio3
+    except ImportError:
+        raise UserError("movies need imageio: pip install 'taichirod[render]'") from None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    r = RodRenderer(style, size)
+    try:
+        if ext == ".mp4":
+            try:
+                import imageio_ffmpeg  # noqa: F401
+            except ImportError:
+                raise UserError("mp4 movies need imageio-ffmpeg: pip install imageio-ffmpeg (or use a .gif)") from None
+            writer = iio2.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=8,
+                                     pixelformat="yuv420p", macro_block_size=1,
+                                     ffmpeg_log_level="error")
+            write = writer.append_data
+        else:
+            writer = iio3.imopen(tmp, "w", plugin="pillow")
+            duration = int(round(1000.0 / fps))
+
+            def write(img):  # quantised per frame to 8-bit palette: a GIF frame holds 1 byte/pixel in memory
+                writer.write(img, is_batch=False, duration=duration, loop=0, bits=8)
+        try:
+            for k in _progress(chosen, progress, desc=f"render {path.name}"):
+                write(r.render(frames[k]))
+        finally:
+            writer.close()
+        os.replace(tmp, path)
+    finally:
+        r.close()
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _progress(items, enabled: bool, desc: str):
+    if not enabled:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, desc=desc, unit="frame", file=sys.stderr, leave=False)
+
+
+def _write_png(path: Path, img: np.ndarray) -> None:
+    import imageio.v3 as iio3
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    iio3.imwrite(tmp, img, extension=".png")
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size: expected WIDTHxHEIGHT, e.g. 800x600, got {text!r}") from None
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise UserError(f"--size {text}: width and height must be within 16..8192 pixels")
+    return w, h
+
+
+def parse_times(text: str) -> list[float]:
+    try:
+        ts = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UserError(f"--panel: expected comma-separated times, e.g. 0,0.4,0.55, got {text!r}") from None
+    if not ts or not all(math.isfinite(t) for t in ts):
+        raise UserError(f"--panel: expected comma-separated times, e.g. 0,0.4,0.55, got {text!r}")
+    return ts
+
+
+def cmd_render(args) -> int:
+    run = load_run(args.out)
+    field_name = args.field
+    movie = args.movie
+    if movie is None and args.panel is None and args.frame is None:
+        movie = ""  # default product: the movie
+    panel_times = parse_times(args.panel) if args.panel is not None else None
+    frames = _load_all(run, field_name)
+    common = dict(field_name=field_name, radius=args.radius, view=args.view, run=run, frames=frames)
+    written = []
+    if args.frame is not None:
+        size = parse_size(args.size) if args.size else DEFAULT_SIZE
+        written.append(render_frame(args.out, args.frame, size=size, **common))
+    if panel_times is not None:
+        size = parse_size(args.size) if args.size else DEFAULT_PANEL_SIZE
+        written.append(render_panel(args.out, panel_times, size=size, cols=args.cols, path=args.panel_out, **common))
+    if movie is not None:
+        size = parse_size(args.size) if args.size else DEFAULT_SIZE
+        written.append(render_movie(args.out, movie or None, size=size, fps=args.fps, stride=args.stride,
+                                    progress=not args.quiet, **common))
+    for p in written:
+        print(p)
+    return 0
+
+
+def register(subparsers) -> None:
+    r = subparsers.add_parser(
+        "render", help="render a run's frames with pyvista (offscreen): movie, single frame, panel of snapshots",
+        description="Render an output folder offscreen with pyvista. The rod is a tube coloured by one field, "
+                    "with a colour range and a camera fixed over the whole run. With none of --movie/--frame/"
+                    "--panel, writes OUT/movie.mp4.")
+    r.add_argument("out", metavar="OUT", help="output folder of `taichirod run`")
+    r.add_argument("--movie", nargs="?", const="", default=None, metavar="FILE",
+                   help="write a movie, FILE.mp4 or FILE.gif (default OUT/movie.mp4)")
+    r.add_argument("--frame", type=int, default=None, metavar="K",
+                   help="write frame K (negative: from the end) to OUT/frame_KKKKK.png")
+    r.add_argument("--panel", default=None, metavar="T1,T2,...",
+                   help="write a grid of snapshots at these times (nearest frame) to OUT/panel.png")
+    r.add_argument("--panel-out", default=None, metavar="FILE", help="panel image file (default OUT/panel.png)")
+    r.add_argument("--cols", type=int, default=None, help="panel columns (default ceil(sqrt(number of times)))")
+    r.add_argument("--field", default="twist", choices=list(FIELDS),
+                   help="colour by: twist (twist_density ω), tension, curvature, speed (|velocity|); default twist")
+    r.add_argument("--size", default=None, metavar="WxH",
+                   help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}; "
+                        f"for --panel the size of each panel, default {DEFAULT_PANEL_SIZE[0]}x{DEFAULT_PANEL_SIZE[1]})")
+    r.add_argument("--radius", type=float, default=None,
+                   help="tube radius (default: contact.radius when the scene's [contact] is enabled, else "
+                        f"{RADIUS_FRACTION:g} x the diagonal of the bounding box of all frames)")
+    r.add_argument("--view", default="oblique", choices=list(VIEWS), help="camera direction (default oblique)")
+    r.add_argument("--fps", type=float, default=20.0, help="movie frames per second (default 20)")
+    r.add_argument("--stride", type=int, default=1, help="movie: use every N-th frame (default 1)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_render)
