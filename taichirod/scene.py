@@ -82,6 +82,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "exclusion": Key("float", 3.0, "pairs closer than exclusion·2a in arclength are skipped",
                          lambda v: v >= 0.5, ">= 0.5"),
     },
+    "growth": {
+        "rate": Key("float", 0.0, "prescribed uniform growth rate r: arclength grows as e^{rt} (0: inextensible)",
+                    _nonneg, ">= 0"),
+        "regrid": Key("bool", True, "insert a node in every edge after each doubling of the arclength"),
+    },
     "run": {
         "t_end": Key("float", 10.0, "end time", _pos, "> 0"),
         "dt": Key("float_or_auto", AUTO, "time step, or 'auto' (stable estimate from h and Γ)", _pos, "> 0"),
@@ -156,6 +161,7 @@ class Scene:
     twist: Section
     drag: Section
     contact: Section
+    growth: Section
     run: Section
     source: str = field(default="", compare=False)
 

@@ -34,6 +34,21 @@ def resolve_dt(scene: Scene) -> float:
     return scene.run.output_interval / per
 
 
+def _midpoints(y: np.ndarray, closed: bool) -> np.ndarray:
+    """Cubic midpoints (−y_{i−1} + 9y_i + 9y_{i+1} − y_{i+2})/16 of every edge;
+    an open rod's end edges use the quadratic (3y_0 + 6y_1 − y_2)/8."""
+    if closed:
+        return (-np.roll(y, 1, 0) + 9 * y + 9 * np.roll(y, -1, 0) - np.roll(y, -2, 0)) / 16.0
+    n = len(y)
+    if n < 4:
+        return 0.5 * (y[:-1] + y[1:])
+    m = np.empty((n - 1,) + y.shape[1:])
+    m[1:-1] = (-y[:-3] + 9 * y[1:-2] + 9 * y[2:-1] - y[3:]) / 16.0
+    m[0] = (3 * y[0] + 6 * y[1] - y[2]) / 8.0
+    m[-1] = (3 * y[-1] + 6 * y[-2] - y[-3]) / 8.0
+    return m
+
+
 class Simulation:
     """A rod evolving under the viscous Kirchhoff dynamics of a scene."""
 
@@ -44,10 +59,12 @@ class Simulation:
         self.dt = resolve_dt(scene)
         self.t0 = 0.0
         self.nsteps = 0
+        self.h_grid = scene.h      # edge length right after the last regrid
+        self.regrids = 0
         self._alloc(scene.rod.nodes)
         p = np.zeros((1, L.NP))
         p[0, L.P_H] = scene.h
-        p[0, L.P_R] = 0.0
+        p[0, L.P_R] = scene.growth.rate
         p[0, L.P_GINV] = 1.0 / scene.material.gamma
         p[0, L.P_OMEGA0] = scene.material.omega0
         p[0, L.P_ETA1] = scene.drag.eta1
@@ -110,10 +127,22 @@ class Simulation:
         self.par.from_numpy(p)
 
     def step(self, n: int = 1):
-        """Advance n RK4 steps of size dt."""
+        """Advance n RK4 steps of size dt (regridding after each doubling)."""
         n = int(n)
-        if n <= 0:
-            return
+        r = self.scene.growth.rate
+        while n > 0:
+            k = n
+            if r > 0 and self.scene.growth.regrid:
+                # steps until h reaches 2·h_grid (regrid at the first step boundary past it)
+                h = self.h
+                need = max(1, math.ceil(math.log(2.0 * self.h_grid / h) / (r * self.dt) - 1e-9))
+                k = min(n, need)
+            self._step_raw(k)
+            n -= k
+            if r > 0 and self.scene.growth.regrid and self.h >= 2.0 * self.h_grid * (1 - 1e-12):
+                self.regrid()
+
+    def _step_raw(self, n: int):
         if self.arch == "gpu" or self.n >= PARALLEL_NODES_CPU:
             args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
             for _ in range(n):
@@ -136,6 +165,57 @@ class Simulation:
             self.step(k)
             remaining -= k
 
+    # -- regridding (paper section 5, numerics §8) ---------------------------
+    def regrid(self):
+        """Insert a node in every edge and halve h.
+
+        Positions and velocities: 4-point (cubic) midpoints (3-point at an open
+        rod's end edges), then a projection back onto exact edge lengths.
+        Twist: old vertices keep ω, new ones get the same cubic midpoints
+        (whose sum telescopes, so Σ h ω is conserved exactly on a closed rod; an
+        open rod's new values get one uniform shift that makes the trapezoid
+        total exact). Spin: linear in the edge index, conserving Σ h m.
+        """
+        snap_x = self.x.to_numpy()[0]
+        snap_v = self.v.to_numpy()[0]
+        om = self.omega.to_numpy()[0]
+        sp = self.spin.to_numpy()[0]
+        closed = self.closed
+        n = self.n
+        xm = _midpoints(snap_x, closed)
+        vm = _midpoints(snap_v, closed)
+        om_m = _midpoints(om, closed)
+        w_old = D.vertex_weights(n, closed)
+        new_n = 2 * n if closed else 2 * n - 1
+        ne = n if closed else n - 1
+        if not closed:
+            # trapezoid total exact: (h/2)(Σ w ω_old + Σ ω_mid) = h Σ w ω_old ⇔ Σ ω_mid = Σ w ω_old
+            om_m += (np.sum(w_old * om) - np.sum(om_m)) / ne
+        x = np.empty((new_n, 3))
+        v = np.empty((new_n, 3))
+        omega = np.empty(new_n)
+        spin = np.zeros(new_n)
+        x[0::2], x[1::2] = snap_x, xm
+        v[0::2], v[1::2] = snap_v, vm
+        omega[0::2], omega[1::2] = om, om_m
+        # spin on the two halves of edge j: linear in j, (3m_j + m_{j∓1})/4; Σ h m is kept
+        m = sp[:ne]
+        if closed:
+            m_prev, m_next = np.roll(m, 1), np.roll(m, -1)
+        else:
+            m_prev = np.concatenate([m[:1], m[:-1]])
+            m_next = np.concatenate([m[1:], m[-1:]])
+        spin[0:2 * ne:2] = 0.25 * (3.0 * m + m_prev)
+        spin[1:2 * ne:2] = 0.25 * (3.0 * m + m_next)
+        p = self.par.to_numpy()
+        p[0, L.P_H] *= 0.5
+        self.h_grid = float(p[0, L.P_H])
+        a = self.scene.contact_radius
+        p[0, L.P_CEXCL] = math.ceil(self.scene.contact.exclusion * 2.0 * a / self.h_grid - 1e-9)
+        self.par.from_numpy(p)
+        self.set_state(x=x, v=v, omega=omega, spin=spin, project=True)
+        self.regrids += 1
+
     # -- checkpoints --------------------------------------------------------
     def state_dict(self) -> dict:
         """Everything needed to continue bit-for-bit: NumPy arrays + counters."""
@@ -143,6 +223,7 @@ class Simulation:
             "x": self.x.to_numpy()[0], "v": self.v.to_numpy()[0], "omega": self.omega.to_numpy()[0],
             "spin": self.spin.to_numpy()[0], "par": self.par.to_numpy()[0],
             "t0": np.float64(self.t0), "nsteps": np.int64(self.nsteps), "dt": np.float64(self.dt),
+            "h_grid": np.float64(self.h_grid), "regrids": np.int64(self.regrids),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -158,6 +239,8 @@ class Simulation:
         self.t0 = float(state["t0"])
         self.nsteps = int(state["nsteps"])
         self.dt = float(state["dt"])
+        self.h_grid = float(state.get("h_grid", self.scene.h))
+        self.regrids = int(state.get("regrids", 0))
 
     # -- output -------------------------------------------------------------
     def snapshot(self) -> dict:
