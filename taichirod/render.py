@@ -10,13 +10,15 @@ coloured by one field:
 
 What stays fixed over the whole run, so frames can be compared and a movie
 does not flicker:
-  * the colour range (min..max of the field over every frame; signed fields
-    whose values take both signs get a symmetric range and a diverging map),
+  * the colour range (min..max of the field over every frame; a signed field
+    (twist, tension) whose negative and positive parts both reach 2% of its
+    peak gets a symmetric range -M..M and a diverging map, else viridis),
   * the camera (framing the bounding box of every frame, grown by the tube
     radius; a fixed oblique, top or side view),
-  * the tube radius: `contact.radius` from OUT/scene.toml when that scene has
-    a [contact] section with `enabled = true`, else 1% of the diagonal of the
-    bounding box of all frames (or `--radius`).
+  * the tube radius: `--radius`, else the filament radius `contact.radius`
+    from OUT/scene.toml when that scene has a [contact] section with
+    `enabled = true` ("auto" = 2.5 edge lengths at t = 0, as the scene
+    resolves it), else 1% of the diagonal of the bounding box of all frames.
 
 Outputs (defaults inside OUT): a movie (`--movie [FILE.mp4|FILE.gif]`, mp4
 through imageio-ffmpeg/libx264, gif through imageio's pillow plugin), a
@@ -49,10 +51,10 @@ from .errors import UserError
 
 FIELDS = {
     # name: (VTU point array, colour-bar title, signed)
-    "twist": ("twist_density", "twist density omega", True),
+    "twist": ("twist_density", "twist density", True),
     "tension": ("tension", "tension", True),
-    "curvature": ("curvature", "curvature kappa", False),
-    "speed": ("velocity", "speed |v|", False),
+    "curvature": ("curvature", "curvature", False),
+    "speed": ("velocity", "speed", False),
 }
 VIEWS = {
     # camera direction (from the focal point towards the eye) and view-up
@@ -66,6 +68,7 @@ RADIUS_FRACTION = 0.01
 BACKGROUND = "white"
 FOREGROUND = "black"
 VIEW_ANGLE = 30.0  # degrees (VTK's default)
+SIGNED_FRACTION = 0.02  # a signed field gets a symmetric diverging map when both signs reach 2% of the peak
 
 
 # --------------------------------------------------------------------------- reading
@@ -182,15 +185,32 @@ def _one_line(exc: BaseException) -> str:
     return (s[0] if s else type(exc).__name__)[:200]
 
 
-def contact_radius(scene: dict) -> float | None:
-    """`contact.radius` when the scene has [contact] with enabled = true (read defensively)."""
+def contact_radius(scene: dict, first: Frame | None = None) -> float | None:
+    """The filament radius a of a scene with [contact] enabled = true, else None (read defensively).
+
+    `radius = "auto"` means 2.5 edge lengths at t = 0 (as the scene resolves it): from [rod] length,
+    nodes and topology, or else from the first frame's mean edge length."""
     c = scene.get("contact")
     if not isinstance(c, dict) or c.get("enabled") is not True:
         return None
-    r = c.get("radius")
-    if isinstance(r, (int, float)) and not isinstance(r, bool) and math.isfinite(r) and r > 0:
+    r = c.get("radius", "auto")
+    if _positive(r):
         return float(r)
+    if r != "auto":
+        return None
+    rod = scene.get("rod") if isinstance(scene.get("rod"), dict) else {}
+    length, nodes = rod.get("length"), rod.get("nodes")
+    if _positive(length) and isinstance(nodes, int) and nodes >= 2:
+        n_edges = nodes if rod.get("topology") == "closed" else nodes - 1
+        return 2.5 * float(length) / n_edges
+    if first is not None:
+        s = first.arclength()
+        return 2.5 * float(s[-1]) / (len(s) - 1)
     return None
+
+
+def _positive(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
 
 
 # --------------------------------------------------------------------------- run-wide settings
@@ -217,8 +237,10 @@ def run_style(frames: list[Frame], field_name: str, scene: dict, radius: float |
               view: str = "oblique") -> Style:
     lo = np.min([f.points.min(axis=0) for f in frames], axis=0)
     hi = np.max([f.points.max(axis=0) for f in frames], axis=0)
+    if radius is not None and not _positive(radius):
+        raise UserError(f"--radius {radius}: expected a positive number")
     if radius is None:
-        radius = contact_radius(scene)
+        radius = contact_radius(scene, frames[0])
     if radius is None:
         diag = float(np.linalg.norm(hi - lo))
         radius = RADIUS_FRACTION * diag if diag > 0 else 0.01
@@ -226,7 +248,7 @@ def run_style(frames: list[Frame], field_name: str, scene: dict, radius: float |
     values = values[np.isfinite(values)]
     vmin, vmax = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
     signed = FIELDS[field_name][2]
-    if signed and vmin < 0.0 < vmax:
+    if signed and vmin < 0.0 < vmax and min(-vmin, vmax) >= SIGNED_FRACTION * max(-vmin, vmax):
         m = max(-vmin, vmax)
         vmin, vmax, cmap = -m, m, "coolwarm"
     else:
@@ -242,15 +264,26 @@ def run_style(frames: list[Frame], field_name: str, scene: dict, radius: float |
 
 
 def _pyvista():
-    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        # headless: go straight to EGL instead of VTK trying (and warning about) X first
-        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    if not os.environ.get("DISPLAY") and "VTK_DEFAULT_OPENGL_WINDOW" not in os.environ and _has_egl():
+        # headless: go straight to EGL instead of VTK trying (and warning about) X first; without
+        # libEGL, VTK's own fallback chain (X, EGL, OSMesa) is left alone
+        os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkEGLRenderWindow"
     try:
         import pyvista as pv
     except ImportError:
         raise UserError("rendering needs pyvista: pip install 'taichirod[render]'") from None
     pv.OFF_SCREEN = True
     return pv
+
+
+def _has_egl() -> bool:
+    import ctypes
+
+    try:
+        ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return False
+    return True
 
 
 def _theme(pv):
@@ -289,7 +322,7 @@ class RodRenderer:
         self.mesh = pv.PolyData()
         self._actor = None
         self._colorbar = colorbar
-        self.font_size = font_size or max(9, round(min(self.size) / 40))
+        self.font_size = font_size or max(8, round(min(self.size) / 45))
         self._text = None
         self._set_camera()
 
@@ -335,8 +368,8 @@ class RodRenderer:
         if self._colorbar:
             kw["scalar_bar_args"] = dict(title=FIELDS[st.field][1], vertical=True, position_x=0.85,
                                          position_y=0.10, width=0.07, height=0.72, n_labels=5, fmt="%.3g",
-                                         color=FOREGROUND, title_font_size=self.font_size,
-                                         label_font_size=max(8, self.font_size - 2))
+                                         color=FOREGROUND, title_font_size=round(1.6 * self.font_size),
+                                         label_font_size=round(1.4 * self.font_size))
         self._actor = self.plotter.add_mesh(self.mesh, scalars="value", clim=st.clim, cmap=st.cmap,
                                             smooth_shading=True, show_scalar_bar=self._colorbar,
                                             nan_color="grey", **kw)
@@ -362,18 +395,33 @@ class RodRenderer:
         st = self.style
         ref = pv.PolyData(np.zeros((2, 3)) + st.bounds[:, 0])
         ref.point_data["value"] = np.array(st.clim, float)
-        fs = max(10, round(height / 5))
+        fs = max(9, round(height / 6))
         p.add_mesh(ref, scalars="value", clim=st.clim, cmap=st.cmap, show_scalar_bar=True, opacity=0.0,
-                   scalar_bar_args=dict(title=FIELDS[st.field][1], vertical=False, position_x=0.2,
-                                        position_y=0.35, width=0.6, height=0.6, n_labels=5, fmt="%.3g",
+                   scalar_bar_args=dict(title=" ", vertical=False, position_x=0.25,
+                                        position_y=0.1, width=0.6, height=0.8, n_labels=5, fmt="%.3g",
                                         color=FOREGROUND, title_font_size=fs, label_font_size=fs))
+        # the field's name left of the bar (a title above it would collide with the middle label)
+        p.add_text(FIELDS[st.field][1], position=(0.02, 0.3), viewport=True, font_size=self.font_size,
+                   color=FOREGROUND)
         p.render()
-        img = np.asarray(p.screenshot(None, return_img=True, transparent_background=False))[..., :3]
+        img = np.array(p.screenshot(None, return_img=True, transparent_background=False))[..., :3]
         p.close()
+        p.deep_clean()
         return np.ascontiguousarray(img, dtype=np.uint8)
 
     def close(self):
-        self.plotter.close()
+        """Close the window and drop every VTK reference now (not at interpreter shutdown, where
+        pyvista's destructors print ignored exceptions)."""
+        if self.plotter is not None:
+            self.plotter.close()
+            self.plotter.deep_clean()
+        self.plotter = self._actor = self._text = self.mesh = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 def time_label(t: float) -> str:
@@ -428,7 +476,7 @@ def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE,
     r = RodRenderer(style, size, colorbar=False)
     try:
         tiles = [r.render(frames[k]) for k in idx]
-        strip = r.colorbar_strip(cols * w, max(60, h // 4))
+        strip = r.colorbar_strip(cols * w, max(70, h // 4))
     finally:
         r.close()
     grid = np.full((rows * h, cols * w, 3), 255, np.uint8)
@@ -547,6 +595,19 @@ def cmd_render(args) -> int:
     if movie is None and args.panel is None and args.frame is None:
         movie = ""  # default product: the movie
     panel_times = parse_times(args.panel) if args.panel is not None else None
+    # check the arguments before reading every frame
+    if args.size:
+        parse_size(args.size)
+    if movie and Path(movie).suffix.lower() not in (".mp4", ".gif"):
+        raise UserError(f"--movie {movie}: the file must end in .mp4 or .gif")
+    if args.stride < 1:
+        raise UserError("--stride must be at least 1")
+    if not args.fps > 0:
+        raise UserError("--fps must be positive")
+    if args.radius is not None and not _positive(args.radius):
+        raise UserError(f"--radius {args.radius}: expected a positive number")
+    if args.cols is not None and args.cols < 1:
+        raise UserError("--cols must be at least 1")
     frames = _load_all(run, field_name)
     common = dict(field_name=field_name, radius=args.radius, view=args.view, run=run, frames=frames)
     written = []
@@ -586,7 +647,8 @@ def register(subparsers) -> None:
                    help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}; "
                         f"for --panel the size of each panel, default {DEFAULT_PANEL_SIZE[0]}x{DEFAULT_PANEL_SIZE[1]})")
     r.add_argument("--radius", type=float, default=None,
-                   help="tube radius (default: contact.radius when the scene's [contact] is enabled, else "
+                   help="tube radius (default: contact.radius when the scene's [contact] is enabled, 'auto' = 2.5 "
+                        "edge lengths, else "
                         f"{RADIUS_FRACTION:g} x the diagonal of the bounding box of all frames)")
     r.add_argument("--view", default="oblique", choices=list(VIEWS), help="camera direction (default oblique)")
     r.add_argument("--fps", type=float, default=20.0, help="movie frames per second (default 20)")

@@ -1,0 +1,217 @@
+"""`taichirod plot OUT`: matplotlib (Agg) figures of a run, from its output folder alone.
+
+Writes, inside OUT:
+
+  energy.png        energy components vs t from diagnostics.csv (total, kinetic, spin, bending, twist and,
+                    when non-zero, contact), linear scale above and log scale below;
+  twist_writhe.png  (a) Lk (dashed) and Wr (solid) vs t, (b) Tw vs t, like the paper's Fig. 3;
+  omega_st.png      heat map of the twist density ω(s, t), like the paper's Fig. 10;
+  omega_st.npz      the heat map's data: `s` (M,), `t` (T,), `omega` (T, M), plus `length` (T,) and
+                    `nodes` (T,) per frame, so it can be replotted.
+
+ω(s, t): s is the arclength from node 0 computed from each frame's points (for a closed rod the
+closing edge is included and ω(L) = ω(node 0)). Node counts and the length may change between
+frames, so every frame is resampled (linear interpolation in its own s) onto ONE common grid of
+absolute arclength s = 0 .. max_t L(t), with a spacing no coarser than the finest frame's edges
+(at most 4097 points); grid points beyond a frame's own length L(t) are NaN (blank in the
+picture), so a growing rod shows its growth. For an inextensible run this is simply s = 0 .. L.
+
+No matplotlib import at module import time (the CLI stays fast); figures are drawn on
+`matplotlib.figure.Figure` with the Agg canvas directly, never touching pyplot's global state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+ENERGY_COLUMNS = ("energy", "kinetic", "spin", "bending", "twist", "contact_energy")
+MAX_S_POINTS = 4097
+
+
+def load_diagnostics(out) -> dict[str, np.ndarray]:
+    from .output import read_diagnostics
+
+    out = Path(out)
+    if not out.is_dir():
+        raise UserError(f"{out}: no such output folder" if not out.exists() else f"{out}: not a folder")
+    path = out / "diagnostics.csv"
+    if not path.is_file():
+        raise UserError(f"{out}: not a taichirod output folder (no diagnostics.csv)")
+    try:
+        d = read_diagnostics(path)
+    except Exception as exc:  # noqa: BLE001 - a broken file is the user's folder, report it in one line
+        msg = str(exc).strip().splitlines()
+        raise UserError(f"{path}: cannot read ({msg[0] if msg else type(exc).__name__})") from None
+    if "t" not in d:
+        raise UserError(f"{path}: no 't' column")
+    if len(d["t"]) == 0:
+        raise UserError(f"{path}: no rows")
+    return d
+
+
+def omega_st(out, run=None) -> dict[str, np.ndarray]:
+    """ω(s, t) on a common absolute-arclength grid (see the module docstring)."""
+    from .render import load_run
+
+    run = run or load_run(out)
+    rows, nodes = [], []
+    for f in run.frames(["twist_density"]):
+        s = f.arclength()
+        w = f.point_data["twist_density"].reshape(-1)
+        if f.closed:
+            w = np.concatenate([w, w[:1]])
+        rows.append((f.t, s, w))
+        nodes.append(len(f.points))
+    lengths = np.array([s[-1] for _, s, _ in rows])
+    l_max = float(lengths.max())
+    ds = min(float(s[-1]) / (len(s) - 1) for _, s, _ in rows)
+    m = MAX_S_POINTS if not ds > 0 else int(min(MAX_S_POINTS, max(2, math.ceil(l_max / ds) + 1)))
+    grid = np.linspace(0.0, l_max, m)
+    omega = np.full((len(rows), m), np.nan)
+    for k, (_, s, w) in enumerate(rows):
+        inside = grid <= s[-1] * (1 + 1e-6) + 1e-300
+        omega[k, inside] = np.interp(np.minimum(grid[inside], s[-1]), s, w)
+    return {
+        "s": grid,
+        "t": np.array([t for t, _, _ in rows]),
+        "omega": omega,
+        "length": lengths,
+        "nodes": np.array(nodes),
+    }
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _figure(w=7.0, h=5.0):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w, h), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: Path, dpi: int) -> Path:
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    fig.savefig(tmp, dpi=dpi, format="png")
+    os.replace(tmp, path)
+    return path
+
+
+def plot_energy(d: dict, path: Path, dpi: int = 120) -> Path:
+    t = d["t"]
+    cols = [c for c in ENERGY_COLUMNS if c in d and (c != "contact_energy" or np.any(np.abs(d[c]) > 0))]
+    if not cols:
+        raise UserError("diagnostics.csv has none of the energy columns " + ", ".join(ENERGY_COLUMNS))
+    fig = _figure(7.0, 6.0)
+    a, b = fig.subplots(2, 1, sharex=True)
+    for c in cols:
+        style = dict(lw=2.2, color="black") if c == "energy" else dict(lw=1.4)
+        label = "total" if c == "energy" else c.replace("_energy", "")
+        a.plot(t, d[c], label=label, **style)
+        y = np.where(d[c] > 0, d[c], np.nan)
+        if np.any(np.isfinite(y)):
+            b.semilogy(t, y, label=label, **style)
+    a.set_ylabel("energy")
+    a.set_title("energy components")
+    a.legend(fontsize="small", ncol=3)
+    a.grid(alpha=0.3)
+    b.set_ylabel("energy (log scale)")
+    b.set_xlabel("t")
+    b.grid(alpha=0.3, which="both")
+    return _save(fig, path, dpi)
+
+
+def plot_twist_writhe(d: dict, path: Path, dpi: int = 120) -> Path:
+    for c in ("Lk", "Wr", "Tw"):
+        if c not in d:
+            raise UserError(f"diagnostics.csv has no {c!r} column")
+    t = d["t"]
+    fig = _figure(7.0, 6.0)
+    a, b = fig.subplots(2, 1, sharex=True)
+    a.plot(t, d["Lk"], "k--", lw=1.6, label="Lk")
+    a.plot(t, d["Wr"], "k-", lw=1.6, label="Wr")
+    a.set_ylabel("Lk, Wr")
+    a.set_title("(a) Lk (dashed) and Wr (solid) vs t")
+    a.legend(fontsize="small")
+    a.grid(alpha=0.3)
+    b.plot(t, d["Tw"], "k-", lw=1.6)
+    b.set_ylabel("Tw")
+    b.set_xlabel("t")
+    b.set_title("(b) Tw vs t")
+    b.grid(alpha=0.3)
+    return _save(fig, path, dpi)
+
+
+def plot_omega_st(data: dict, path: Path, dpi: int = 120) -> Path:
+    s, t, w = data["s"], data["t"], data["omega"]
+    fig = _figure(7.0, 5.0)
+    ax = fig.subplots()
+    finite = w[np.isfinite(w)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
+    if lo < 0.0 < hi:
+        m = max(-lo, hi)
+        lo, hi, cmap = -m, m, "RdBu_r"
+    else:
+        cmap = "viridis"
+    if not hi > lo:
+        lo, hi = lo - 0.5, hi + 0.5
+    masked = np.ma.masked_invalid(w)
+    if len(t) >= 2 and len(s) >= 2:
+        mesh = ax.pcolormesh(s, t, masked, shading="nearest", cmap=cmap, vmin=lo, vmax=hi, rasterized=True)
+    else:  # a single frame: draw it as a band
+        mesh = ax.pcolormesh(np.asarray(s), np.array([t[0] - 0.5, t[0] + 0.5]), masked[:1].repeat(2, axis=0),
+                             shading="nearest", cmap=cmap, vmin=lo, vmax=hi)
+    fig.colorbar(mesh, ax=ax, label="ω")
+    ax.set_xlabel("arclength s")
+    ax.set_ylabel("t")
+    ax.set_title("twist density ω(s, t)")
+    return _save(fig, path, dpi)
+
+
+def save_omega_npz(data: dict, path: Path) -> Path:
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.npz")
+    np.savez_compressed(tmp, **data)
+    os.replace(tmp, path)
+    return path
+
+
+def make_plots(out, dpi: int = 120) -> list[Path]:
+    from .render import load_run
+
+    out = Path(out)
+    d = load_diagnostics(out)
+    run = load_run(out)
+    written = [plot_energy(d, out / "energy.png", dpi), plot_twist_writhe(d, out / "twist_writhe.png", dpi)]
+    data = omega_st(out, run)
+    written.append(plot_omega_st(data, out / "omega_st.png", dpi))
+    written.append(save_omega_npz(data, out / "omega_st.npz"))
+    return written
+
+
+def cmd_plot(args) -> int:
+    if not 10 <= args.dpi <= 1200:
+        raise UserError(f"--dpi {args.dpi}: expected 10..1200")
+    for p in make_plots(args.out, dpi=args.dpi):
+        print(p)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plot", help="plot a run's diagnostics and ω(s,t) heat map (PNGs + omega_st.npz in OUT)",
+        description="Write energy.png, twist_writhe.png (Lk, Wr, Tw vs t), omega_st.png (ω(s,t) heat map on a "
+                    "common absolute arclength grid, NaN beyond each frame's length) and omega_st.npz "
+                    "(s, t, omega, length, nodes) inside OUT, and print their paths.")
+    p.add_argument("out", metavar="OUT", help="output folder of `taichirod run`")
+    p.add_argument("--dpi", type=int, default=120, help="PNG resolution (default 120)")
+    p.set_defaults(func=cmd_plot)
