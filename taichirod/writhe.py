@@ -2,12 +2,15 @@
 (paper eqs. 14–15).
 
 Each pair of segments contributes its signed solid angle Ω/4π (Klenin &
-Langowski 2000, method 1a): for p1→p2 and p3→p4 with r_ab = p_b − p_a,
-n1 = r13×r14, n2 = r14×r24, n3 = r24×r23, n4 = r23×r13 (normalized),
-Ω* = Σ asin(n_k·n_{k+1}), Ω = Ω*·sign((r34×r12)·r13).
+Langowski 2000, method 1a): for p1→p2 and p3→p4 with r_ab = p_b − p_a, Ω is
+the area of the geodesic quadrilateral r13 → r14 → r24 → r23 on the unit
+sphere. Instead of their Σ asin(n_k·n_{k+1}) form, which loses half its
+digits for close, nearly parallel segments, Ω is computed as two signed
+triangles with the atan2 formula of Van Oosterom & Strackee (1983): exact
+sign, coplanar pairs give exactly 0, no special cases.
 Wr = Σ_{i≠j} Ω_ij / 4π over non-adjacent segments (for a closed polygon the
-last and first segments are adjacent too). Coplanar or degenerate pairs
-(cross products at round-off level) count as 0.
+last and first segments are adjacent too). Coplanar pairs (triple product
+at round-off level) count as exactly 0.
 
 The kernel is parallel over rows (one segment i against all j); each row is
 summed serially and the rows are added in NumPy, so results are
@@ -29,36 +32,33 @@ _EPS = 1e-12
 
 
 @ti.func
-def _unit(a, scale):
-    n = a.norm()
-    ok = n > _EPS * scale
-    u = a
-    if ok:
-        u = a / n
-    return u, ok
+def triangle_solid_angle(a, b, c):
+    """Signed solid angle of the geodesic triangle (a, b, c) seen from the
+    origin (Van Oosterom & Strackee 1983): robust atan2 form, exact sign."""
+    la = a.norm()
+    lb = b.norm()
+    lc = c.norm()
+    num = a.dot(b.cross(c))
+    den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la
+    return 2.0 * ti.atan2(num, den)
 
 
 @ti.func
 def solid_angle(p1, p2, p3, p4):
-    """Signed Ω of segment p1→p2 against p3→p4 (Gauss integral × 4π)."""
+    """Signed Ω of segment p1→p2 against p3→p4 (Gauss integral × 4π): the
+    area of the geodesic quadrilateral r13 → r14 → r24 → r23 on the unit
+    sphere, as two signed triangles."""
     r12 = p2 - p1
     r34 = p4 - p3
     r13 = p3 - p1
     r14 = p4 - p1
     r23 = p3 - p2
     r24 = p4 - p2
-    scale = (r13.norm() + r14.norm() + r23.norm() + r24.norm()) ** 2
     out = 0.0
-    triple = r34.cross(r12).dot(r13)
-    if ti.abs(triple) > _EPS * r34.norm() * r12.norm() * r13.norm():
-        n1, ok1 = _unit(r13.cross(r14), scale)
-        n2, ok2 = _unit(r14.cross(r24), scale)
-        n3, ok3 = _unit(r24.cross(r23), scale)
-        n4, ok4 = _unit(r23.cross(r13), scale)
-        if ok1 and ok2 and ok3 and ok4:
-            om = (ti.asin(ti.math.clamp(n1.dot(n2), -1.0, 1.0)) + ti.asin(ti.math.clamp(n2.dot(n3), -1.0, 1.0))
-                  + ti.asin(ti.math.clamp(n3.dot(n4), -1.0, 1.0)) + ti.asin(ti.math.clamp(n4.dot(n1), -1.0, 1.0)))
-            out = om if triple > 0 else -om
+    # coplanar segments (to round-off) have Ω = 0 exactly; the triangles' atan2
+    # would otherwise resolve their ±0 numerators into ±2π
+    if ti.abs(r34.cross(r12).dot(r13)) > _EPS * r34.norm() * r12.norm() * r13.norm():
+        out = -(triangle_solid_angle(r13, r14, r24) + triangle_solid_angle(r13, r24, r23))
     return out
 
 

@@ -378,3 +378,14 @@ def test_linking_number_rejects_bad_shapes():
         taichirod.linking_number(good, np.zeros((16, 2)))
     with pytest.raises(ValueError, match=r"curve_a: expected an \(N, 3\) array"):
         taichirod.linking_number(np.zeros(16), good)
+
+
+def test_linking_number_of_very_thin_ribbon_is_integer():
+    # The atan2 (Van Oosterom–Strackee) solid angle keeps full precision for
+    # close, nearly parallel segments: a ribbon of width 1e-8 still links to an
+    # integer within 1e-12 (the asin form lost ~1e-8 here).
+    t = 2 * np.pi * np.arange(400) / 400
+    x = np.stack([np.cos(t), np.sin(t), 0.3 * np.sin(3 * t)], -1)
+    for eps in (1e-3, 1e-6, 1e-8):
+        lk = taichirod.linking_number(x, x + eps * np.array([0.0, 0.0, 1.0]))
+        assert abs(lk - round(lk)) < 1e-12, (eps, lk)
