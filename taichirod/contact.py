@@ -83,9 +83,9 @@ def table_size(n):
 
 
 @ti.func
-def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), B, n):
+def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n):
     """Counting sort of the stage positions V_XS into hash buckets (serial per rod)."""
-    for b in range(B):
+    for b in range(b0, b1):
         m = table_size(n)
         rc = par[b, L.P_CCUT]
         base_list = m + 1
@@ -175,11 +175,11 @@ def brute_node_contact(wv: ti.template(), par: ti.template(), b, i, n, closed: t
 
 
 @ti.func
-def contact_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), B, n,
+def contact_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n,
                    closed: ti.template()):
     """Contact force on every node from the stage positions (slot V_FC)."""
-    build_hash(wv, par, cells, B, n)
-    for b, i in ti.ndrange(B, n):
+    build_hash(wv, par, cells, b0, b1, n)
+    for b, i in ti.ndrange((b0, b1), n):
         f, en, _c, _s = hashed_node_contact(wv, par, cells, b, i, n, closed)
         wv[b, i, L.V_FC] = f
         ws[b, i, L.S_DEN] = en
@@ -201,7 +201,7 @@ def contact_probe(x: VEC2, wv: VEC3, par: SCA2, cells: INT2, force: VEC2, energy
     for b, i in ti.ndrange(B, n):
         wv[b, i, L.V_XS] = x[b, i]
     if use_hash:
-        build_hash(wv, par, cells, B, n)
+        build_hash(wv, par, cells, 0, B, n)
     for b, i in ti.ndrange(B, n):
         f = ti.Vector([0.0, 0.0, 0.0])
         en = 0.0

@@ -43,9 +43,9 @@ def stage_h(par: ti.template(), b, cdt):
 
 
 @ti.func
-def compute_edges(wv: ti.template(), ws: ti.template(), B, n, closed: ti.template()):
+def compute_edges(wv: ti.template(), ws: ti.template(), b0, b1, n, closed: ti.template()):
     ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange(B, ne):
+    for b, j in ti.ndrange((b0, b1), ne):
         e = wv[b, (j + 1) % n, L.V_XS] - wv[b, j, L.V_XS]
         le = e.norm()
         ws[b, j, L.S_L] = le
@@ -53,29 +53,29 @@ def compute_edges(wv: ti.template(), ws: ti.template(), B, n, closed: ti.templat
 
 
 @ti.func
-def solve_all(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
-    for b in range(B):
+def solve_all(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
+    for b in range(b0, b1):
         solve_rod(wv, ws, b, n, stage_h(par, b, cdt), closed)
 
 
 @ti.func
-def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
     """Paper eq. 19: make t_j·(v_{j+1} − v_j) = r h exactly (slot V_VS)."""
     ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange(B, ne):
+    for b, j in ti.ndrange((b0, b1), ne):
         dv = wv[b, (j + 1) % n, L.V_VS] - wv[b, j, L.V_VS]
         ws[b, j, L.S_RHS] = par[b, L.P_R] * stage_h(par, b, cdt) - wv[b, j, L.V_T].dot(dv)
-    solve_all(wv, ws, par, B, n, cdt, closed)
-    for b, i in ti.ndrange(B, n):
+    solve_all(wv, ws, par, b0, b1, n, cdt, closed)
+    for b, i in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(h, i, n, closed)
 
 
 @ti.func
-def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
     """Vertex gradients → edge gradients → node forces q (no tension)."""
     ne = n if ti.static(closed) else n - 1
-    for b, i in ti.ndrange(B, n):
+    for b, i in ti.ndrange((b0, b1), n):
         kb = ti.Vector([0.0, 0.0, 0.0])
         g0 = ti.Vector([0.0, 0.0, 0.0])
         g1 = ti.Vector([0.0, 0.0, 0.0])
@@ -95,9 +95,9 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), B, 
         wv[b, i, L.V_G0] = g0
         wv[b, i, L.V_G1] = g1
         ws[b, i, L.S_GEO] = geo
-    for b, j in ti.ndrange(B, ne):
+    for b, j in ti.ndrange((b0, b1), ne):
         wv[b, j, L.V_DE] = wv[b, j, L.V_G1] + wv[b, (j + 1) % n, L.V_G0]
-    for b, i in ti.ndrange(B, n):
+    for b, i in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         f = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(closed) or i < ne:
@@ -109,10 +109,10 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), B, 
 
 
 @ti.func
-def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
     """Paper eq. 18: t_j·(a_{j+1} − a_j) = (r² + ṙ)h − |ė⊥|²/l (ṙ = 0)."""
     ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange(B, ne):
+    for b, j in ti.ndrange((b0, b1), ne):
         h = stage_h(par, b, cdt)
         r = par[b, L.P_R]
         jp = (j + 1) % n
@@ -122,8 +122,8 @@ def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.templ
         g = r * r * h - dperp.dot(dperp) / ws[b, j, L.S_L]
         dq = wv[b, jp, L.V_Q] / node_mass(h, jp, n, closed) - wv[b, j, L.V_Q] / node_mass(h, j, n, closed)
         ws[b, j, L.S_RHS] = g - t.dot(dq)
-    solve_all(wv, ws, par, B, n, cdt, closed)
-    for b, i in ti.ndrange(B, n):
+    solve_all(wv, ws, par, b0, b1, n, cdt, closed)
+    for b, i in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
         wv[b, i, L.V_KV] = (wv[b, i, L.V_Q] + constraint_force(wv, ws, b, i, n, closed)) / node_mass(h, i, n, closed)
@@ -131,9 +131,9 @@ def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.templ
 
 
 @ti.func
-def twist_rates(ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.template()):
+def twist_rates(ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
     ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange(B, n):
+    for b, j in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         km = 0.0
         if ti.static(closed) or j < ne:
@@ -147,22 +147,22 @@ def twist_rates(ws: ti.template(), par: ti.template(), B, n, cdt, closed: ti.tem
 
 
 @ti.func
-def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), B, n, cdt, closed: ti.template(), contact: ti.template()):
+def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n, cdt, closed: ti.template(), contact: ti.template()):
     """All stage derivatives from the stage inputs in V_XS, V_VS, S_WS, S_MS."""
-    compute_edges(wv, ws, B, n, closed)
-    project_stage_velocity(wv, ws, par, B, n, cdt, closed)
-    elastic_forces(wv, ws, par, B, n, cdt, closed)
+    compute_edges(wv, ws, b0, b1, n, closed)
+    project_stage_velocity(wv, ws, par, b0, b1, n, cdt, closed)
+    elastic_forces(wv, ws, par, b0, b1, n, cdt, closed)
     if ti.static(contact):
-        C.contact_forces(wv, ws, par, cells, B, n, closed)
-        for b, i in ti.ndrange(B, n):
+        C.contact_forces(wv, ws, par, cells, b0, b1, n, closed)
+        for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
-    tension_and_acceleration(wv, ws, par, B, n, cdt, closed)
-    twist_rates(ws, par, B, n, cdt, closed)
+    tension_and_acceleration(wv, ws, par, b0, b1, n, cdt, closed)
+    twist_rates(ws, par, b0, b1, n, cdt, closed)
 
 
 @ti.func
-def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), B, n, cdt, first):
-    for b, i in ti.ndrange(B, n):
+def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1, n, cdt, first):
+    for b, i in ti.ndrange((b0, b1), n):
         if first:
             wv[b, i, L.V_XS] = x[b, i]
             wv[b, i, L.V_VS] = v[b, i]
@@ -176,21 +176,21 @@ def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
 
 
 @ti.func
-def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), B, n, closed: ti.template()):
+def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
     """After a step: one Newton step of |e_j| = h on positions (with the
     matching geometric twist change), then the velocity projection."""
     ne = n if ti.static(closed) else n - 1
-    for b, i in ti.ndrange(B, n):
+    for b, i in ti.ndrange((b0, b1), n):
         wv[b, i, L.V_XS] = x[b, i]
-    compute_edges(wv, ws, B, n, closed)
-    for b, j in ti.ndrange(B, ne):
+    compute_edges(wv, ws, b0, b1, n, closed)
+    for b, j in ti.ndrange((b0, b1), ne):
         h = par[b, L.P_H]
         le = ws[b, j, L.S_L]
         ws[b, j, L.S_RHS] = (h * h - le * le) / (2.0 * le)
-    solve_all(wv, ws, par, B, n, 0.0, closed)
-    for b, i in ti.ndrange(B, n):
+    solve_all(wv, ws, par, b0, b1, n, 0.0, closed)
+    for b, i in ti.ndrange((b0, b1), n):
         wv[b, i, L.V_KX] = constraint_force(wv, ws, b, i, n, closed) / node_mass(par[b, L.P_H], i, n, closed)
-    for b, i in ti.ndrange(B, n):
+    for b, i in ti.ndrange((b0, b1), n):
         if ti.static(closed) or (i > 0 and i < n - 1):
             im = (i - 1 + n) % n
             ip = (i + 1) % n
@@ -200,20 +200,20 @@ def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: 
             de0 = wv[b, i, L.V_KX] - wv[b, im, L.V_KX]
             de1 = wv[b, ip, L.V_KX] - wv[b, i, L.V_KX]
             omega[b, i] += geometric_twist_rate(kb, e0, e1, de0, de1, par[b, L.P_H])
-    for b, i in ti.ndrange(B, n):
+    for b, i in ti.ndrange((b0, b1), n):
         x[b, i] += wv[b, i, L.V_KX]
         wv[b, i, L.V_XS] = x[b, i]
         wv[b, i, L.V_VS] = v[b, i]
-    compute_edges(wv, ws, B, n, closed)
-    project_stage_velocity(wv, ws, par, B, n, 0.0, closed)
-    for b, i in ti.ndrange(B, n):
+    compute_edges(wv, ws, b0, b1, n, closed)
+    project_stage_velocity(wv, ws, par, b0, b1, n, 0.0, closed)
+    for b, i in ti.ndrange((b0, b1), n):
         v[b, i] = wv[b, i, L.V_VS]
 
 
 @ti.func
-def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), dt, s, closed: ti.template(), contact: ti.template()):
-    """Stage s (0..3) of classical RK4: k_s = f(y + c_s dt k_{s−1}), acc += w_s k_s."""
-    B = x.shape[0]
+def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), dt, s, b0, b1, closed: ti.template(), contact: ti.template()):
+    """Stage s (0..3) of classical RK4 for rods b0..b1−1:
+    k_s = f(y + c_s dt k_{s−1}), acc += w_s k_s."""
     n = x.shape[1]
     c = 0.0
     w = 1.0 / 6.0
@@ -223,9 +223,9 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
     elif s == 3:
         c = 1.0
     first = s == 0
-    load_stage(x, v, omega, spin, wv, ws, B, n, c * dt, first)
-    evaluate_stage(wv, ws, par, cells, B, n, c * dt, closed, contact)
-    for b, i in ti.ndrange(B, n):
+    load_stage(x, v, omega, spin, wv, ws, b0, b1, n, c * dt, first)
+    evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, contact)
+    for b, i in ti.ndrange((b0, b1), n):
         keep = 0.0 if first else 1.0
         wv[b, i, L.V_AX] = keep * wv[b, i, L.V_AX] + w * wv[b, i, L.V_KX]
         wv[b, i, L.V_AV] = keep * wv[b, i, L.V_AV] + w * wv[b, i, L.V_KV]
@@ -234,18 +234,17 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
 
 
 @ti.func
-def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), dt, closed: ti.template()):
-    B = x.shape[0]
+def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), dt, b0, b1, closed: ti.template()):
     n = x.shape[1]
-    for b, i in ti.ndrange(B, n):
+    for b, i in ti.ndrange((b0, b1), n):
         x[b, i] += dt * wv[b, i, L.V_AX]
         v[b, i] += dt * wv[b, i, L.V_AV]
         omega[b, i] += dt * ws[b, i, L.S_AW]
         spin[b, i] += dt * ws[b, i, L.S_AM]
-    for b in range(B):
+    for b in range(b0, b1):
         par[b, L.P_H] *= ti.exp(par[b, L.P_R] * dt)
         par[b, L.P_T] += dt
-    project_state(x, v, omega, wv, ws, par, B, n, closed)
+    project_state(x, v, omega, wv, ws, par, b0, b1, n, closed)
 
 
 @ti.kernel
@@ -255,21 +254,33 @@ def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3
     ti.loop_config(serialize=True)
     for _ in range(nsteps):
         for s in range(4):
-            rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, closed, contact)
-        rk4_finish(x, v, omega, spin, wv, ws, par, dt, closed)
+            rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, contact)
+        rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
+
+
+@ti.kernel
+def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                 dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
+    """n RK4 steps in one launch, rods in parallel (one thread per rod, every
+    loop within a rod serial): ensembles on a multi-core CPU or a GPU."""
+    for b in range(x.shape[0]):
+        for _ in range(nsteps):
+            for s in range(4):
+                rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, b, b + 1, closed, contact)
+            rk4_finish(x, v, omega, spin, wv, ws, par, dt, b, b + 1, closed)
 
 
 @ti.kernel
 def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
                    dt: ti.f64, s: ti.i32, closed: ti.template(), contact: ti.template()):
     """One RK4 stage with parallel loops over (rod, node)."""
-    rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, closed, contact)
+    rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, contact)
 
 
 @ti.kernel
 def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, dt: ti.f64,
                     closed: ti.template()):
-    rk4_finish(x, v, omega, spin, wv, ws, par, dt, closed)
+    rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
 
 
 @ti.kernel
@@ -278,10 +289,9 @@ def evaluate(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par:
     """Stage derivatives, forces and tension at the current state (no step)."""
     ti.loop_config(serialize=True)
     for _ in range(1):
-        B = x.shape[0]
         n = x.shape[1]
-        load_stage(x, v, omega, spin, wv, ws, B, n, 0.0, 1)
-        evaluate_stage(wv, ws, par, cells, B, n, 0.0, closed, contact)
+        load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
+        evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, contact)
 
 
 @ti.kernel
@@ -290,4 +300,4 @@ def project(x: VEC2, v: VEC2, omega: SCA2, wv: VEC3, ws: SCA3, par: SCA2, iterat
     """Project positions onto |e_j| = h (Newton) and velocities onto eq. 19."""
     ti.loop_config(serialize=True)
     for _ in range(iterations):
-        project_state(x, v, omega, wv, ws, par, x.shape[0], x.shape[1], closed)
+        project_state(x, v, omega, wv, ws, par, 0, x.shape[0], x.shape[1], closed)

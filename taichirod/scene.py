@@ -50,7 +50,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "nodes": Key("int", 64, "number of discretization nodes N", lambda v: v >= 4, ">= 4"),
         "shape": Key("str", None, "initial centreline: closed 'circle'; open 'line' or 'arc'",
                      choices=("circle", "line", "arc")),
-        "arc_angle": Key("float", 1.0, "open 'arc': total turning angle in radians", lambda v: 0 < v < 2 * math.pi,
+        "arc_angle": Key("float", None, "open 'arc': total turning angle in radians (default 1.0)", lambda v: 0 < v < 2 * math.pi,
                          "in (0, 2π)"),
         "perturbation": Key("float", 1e-3, "out-of-plane shape perturbation amplitude, relative to L", _nonneg, ">= 0"),
         "perturbation_shape": Key("str", "mixed", "'mixed' (mode + seeded random), 'mode', 'bump', 'random', 'none'",
@@ -280,6 +280,8 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
     rod_tbl = raw.get("rod", {})
     if closed and "arc_angle" in rod_tbl:
         raise SceneError("rod.arc_angle", "only applies to an open rod with shape 'arc'")
+    if not closed and rod["arc_angle"] is None:
+        rod["arc_angle"] = 1.0
     if rod["perturbation_center"] > rod["length"]:
         raise SceneError("rod.perturbation_center",
                          f"expected an arclength in [0, rod.length = {rod['length']}], got {rod['perturbation_center']}")

@@ -24,6 +24,8 @@ from .scene import AUTO, Scene, stable_dt_estimate
 # Above this many nodes the parallel kernels win on a CPU (a parallel loop
 # costs ~0.1 ms to launch there); on a GPU they are always used.
 PARALLEL_NODES_CPU = 50_000
+# On a GPU a batch of at least this many rods runs one thread per rod.
+GPU_RODS_PER_THREAD = 64
 
 
 def resolve_dt(scene: Scene) -> float:
@@ -49,64 +51,104 @@ def _midpoints(y: np.ndarray, closed: bool) -> np.ndarray:
     return m
 
 
+def rod_parameters(scene: Scene) -> np.ndarray:
+    """The per-rod parameter row (layout.P_*) of a scene at t = 0."""
+    p = np.zeros(L.NP)
+    p[L.P_H] = scene.h
+    p[L.P_R] = scene.growth.rate
+    p[L.P_GINV] = 1.0 / scene.material.gamma
+    p[L.P_OMEGA0] = scene.material.omega0
+    p[L.P_ETA1] = scene.drag.eta1
+    p[L.P_ETA2] = scene.drag.eta2
+    a = scene.contact_radius
+    p[L.P_CRAD] = a
+    p[L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
+    p[L.P_CEXCL] = scene.contact_exclusion_nodes
+    p[L.P_CCUT] = scene.contact.cutoff * 2.0 * a
+    return p
+
+
+# keys that must agree across the rods of one batch (they fix array shapes or kernels)
+BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid")
+
+
+def _check_batch(scenes) -> None:
+    from .errors import UserError
+
+    if not scenes:
+        raise UserError("an ensemble needs at least one scene")
+    for key in BATCH_SHARED:
+        sec, k = key.split(".")
+        vals = {getattr(getattr(sc, sec), k) for sc in scenes}
+        if len(vals) > 1:
+            raise UserError(f"{key}: expected the same value for every rod of an ensemble, got {sorted(map(str, vals))}")
+
+
 class Simulation:
-    """A rod evolving under the viscous Kirchhoff dynamics of a scene."""
+    """A rod evolving under the viscous Kirchhoff dynamics of a scene.
+
+    Internally a batch of B rods (B = 1 here; see `Ensemble`): arrays are
+    (rod, node) and every kernel launch advances all rods.
+    """
 
     def __init__(self, scene: Scene, arch: str = "cpu"):
+        self._setup([scene], arch)
+
+    def _setup(self, scenes, arch):
+        _check_batch(scenes)
         self.arch = init_taichi(arch)
-        self.scene = scene
-        self.closed = scene.closed
-        self.dt = resolve_dt(scene)
+        self.scenes = list(scenes)
+        self.scene = self.scenes[0]
+        self.B = len(self.scenes)
+        self.closed = self.scene.closed
+        self.dt = min(resolve_dt(sc) for sc in self.scenes)
         self.t0 = 0.0
         self.nsteps = 0
-        self.h_grid = scene.h      # edge length right after the last regrid
+        self.h_grid = self.scene.h  # rod 0's edge length right after the last regrid
         self.regrids = 0
-        self._alloc(scene.rod.nodes)
-        p = np.zeros((1, L.NP))
-        p[0, L.P_H] = scene.h
-        p[0, L.P_R] = scene.growth.rate
-        p[0, L.P_GINV] = 1.0 / scene.material.gamma
-        p[0, L.P_OMEGA0] = scene.material.omega0
-        p[0, L.P_ETA1] = scene.drag.eta1
-        p[0, L.P_ETA2] = scene.drag.eta2
-        a = scene.contact_radius
-        p[0, L.P_CRAD] = a
-        p[0, L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
-        p[0, L.P_CEXCL] = scene.contact_exclusion_nodes
-        p[0, L.P_CCUT] = scene.contact.cutoff * 2.0 * a
-        self.par.from_numpy(p)
-        x = initial_centreline(scene)
-        omega = initial_twist(scene)
-        self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(len(x)), project=True)
+        self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
+        self.par.from_numpy(np.stack([rod_parameters(sc) for sc in self.scenes]))
+        self._alloc(self.scene.rod.nodes)
+        x = np.stack([initial_centreline(sc) for sc in self.scenes])
+        omega = np.stack([initial_twist(sc) for sc in self.scenes])
+        self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(omega.shape), project=True)
 
     # -- memory -------------------------------------------------------------
     def _alloc(self, n: int):
         self.contact = bool(self.scene.contact.enabled)
         self.n = n
-        self.x = ti.Vector.ndarray(3, ti.f64, shape=(1, n))
-        self.v = ti.Vector.ndarray(3, ti.f64, shape=(1, n))
-        self.omega = ti.ndarray(ti.f64, shape=(1, n))
-        self.spin = ti.ndarray(ti.f64, shape=(1, n))
-        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(1, n, L.NV))
-        self.ws = ti.ndarray(ti.f64, shape=(1, n, L.NS))
+        B = self.B
+        self.x = ti.Vector.ndarray(3, ti.f64, shape=(B, n))
+        self.v = ti.Vector.ndarray(3, ti.f64, shape=(B, n))
+        self.omega = ti.ndarray(ti.f64, shape=(B, n))
+        self.spin = ti.ndarray(ti.f64, shape=(B, n))
+        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(B, n, L.NV))
+        self.ws = ti.ndarray(ti.f64, shape=(B, n, L.NS))
         self.wv.fill(0.0)
         self.ws.fill(0.0)
-        self.cells = ti.ndarray(ti.i32, shape=(1, cells_size(n) if self.contact else 1))
-        if not hasattr(self, "par"):
-            self.par = ti.ndarray(ti.f64, shape=(1, L.NP))
+        self.cells = ti.ndarray(ti.i32, shape=(B, cells_size(n) if self.contact else 1))
+
+    def _batched(self, a, width):
+        a = np.asarray(a, dtype=np.float64)
+        if a.ndim == width:          # one rod's array: broadcast over a batch of one
+            a = a[None]
+        if a.shape[0] != self.B:
+            raise ValueError(f"expected arrays for {self.B} rod(s), got shape {a.shape}")
+        return np.ascontiguousarray(a)
 
     def set_state(self, x, v=None, omega=None, spin=None, project: bool = False):
-        """Load NumPy state arrays; `project=True` puts x exactly onto
-        |e_j| = h and v onto the velocity constraint (ω is left as given)."""
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape[0] != self.n:
-            self._alloc(x.shape[0])
-        self.x.from_numpy(x[None])
-        self.v.from_numpy((np.zeros_like(x) if v is None else np.asarray(v, np.float64))[None])
+        """Load NumPy state arrays ((N,3)/(N,) for one rod, (B,N,3)/(B,N) for a
+        batch); `project=True` puts x exactly onto |e_j| = h and v onto the
+        velocity constraint (ω is left as given)."""
+        x = self._batched(x, 2)
+        if x.shape[1] != self.n:
+            self._alloc(x.shape[1])
+        self.x.from_numpy(x)
+        self.v.from_numpy(np.zeros_like(x) if v is None else self._batched(v, 2))
         if omega is not None:
-            self.omega.from_numpy(np.asarray(omega, np.float64)[None])
+            self.omega.from_numpy(self._batched(omega, 1))
         if spin is not None:
-            self.spin.from_numpy(np.asarray(spin, np.float64)[None])
+            self.spin.from_numpy(self._batched(spin, 1))
         if project:
             om = self.omega.to_numpy()
             I.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
@@ -119,12 +161,8 @@ class Simulation:
 
     @property
     def h(self) -> float:
+        """Current edge length of rod 0."""
         return float(self.par.to_numpy()[0, L.P_H])
-
-    def _sync_time(self):
-        p = self.par.to_numpy()
-        p[0, L.P_T] = self.t
-        self.par.from_numpy(p)
 
     def step(self, n: int = 1):
         """Advance n RK4 steps of size dt (regridding after each doubling)."""
@@ -143,15 +181,16 @@ class Simulation:
                 self.regrid()
 
     def _step_raw(self, n: int):
-        if self.arch == "gpu" or self.n >= PARALLEL_NODES_CPU:
-            args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
+        args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
+        if (self.arch == "gpu" and self.B < GPU_RODS_PER_THREAD) or self.n >= PARALLEL_NODES_CPU:
             for _ in range(n):
                 for s in range(4):
                     I.stage_parallel(*args, self.cells, self.dt, s, self.closed, self.contact)
                 I.finish_parallel(*args, self.dt, self.closed)
+        elif self.B > 1 or self.arch == "gpu":
+            I.advance_rods(*args, self.cells, self.dt, n, self.closed, self.contact)
         else:
-            I.advance_serial(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
-                             self.dt, n, self.closed, self.contact)
+            I.advance_serial(*args, self.cells, self.dt, n, self.closed, self.contact)
         self.nsteps += n
 
     def steps_until(self, t: float) -> int:
@@ -167,7 +206,7 @@ class Simulation:
 
     # -- regridding (paper section 5, numerics §8) ---------------------------
     def regrid(self):
-        """Insert a node in every edge and halve h.
+        """Insert a node in every edge and halve h (every rod of the batch).
 
         Positions and velocities: 4-point (cubic) midpoints (3-point at an open
         rod's end edges), then a projection back onto exact edge lengths.
@@ -176,66 +215,34 @@ class Simulation:
         open rod's new values get one uniform shift that makes the trapezoid
         total exact). Spin: linear in the edge index, conserving Σ h m.
         """
-        snap_x = self.x.to_numpy()[0]
-        snap_v = self.v.to_numpy()[0]
-        om = self.omega.to_numpy()[0]
-        sp = self.spin.to_numpy()[0]
-        closed = self.closed
-        n = self.n
-        xm = _midpoints(snap_x, closed)
-        vm = _midpoints(snap_v, closed)
-        om_m = _midpoints(om, closed)
-        w_old = D.vertex_weights(n, closed)
-        new_n = 2 * n if closed else 2 * n - 1
-        ne = n if closed else n - 1
-        if not closed:
-            # trapezoid total exact: (h/2)(Σ w ω_old + Σ ω_mid) = h Σ w ω_old ⇔ Σ ω_mid = Σ w ω_old
-            om_m += (np.sum(w_old * om) - np.sum(om_m)) / ne
-        x = np.empty((new_n, 3))
-        v = np.empty((new_n, 3))
-        omega = np.empty(new_n)
-        spin = np.zeros(new_n)
-        x[0::2], x[1::2] = snap_x, xm
-        v[0::2], v[1::2] = snap_v, vm
-        omega[0::2], omega[1::2] = om, om_m
-        # spin on the two halves of edge j: linear in j, (3m_j + m_{j∓1})/4; Σ h m is kept
-        m = sp[:ne]
-        if closed:
-            m_prev, m_next = np.roll(m, 1), np.roll(m, -1)
-        else:
-            m_prev = np.concatenate([m[:1], m[:-1]])
-            m_next = np.concatenate([m[1:], m[-1:]])
-        spin[0:2 * ne:2] = 0.25 * (3.0 * m + m_prev)
-        spin[1:2 * ne:2] = 0.25 * (3.0 * m + m_next)
+        xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
+        rods = [_refine(xs[b], vs[b], oms[b], sps[b], self.closed) for b in range(self.B)]
+        x, v, omega, spin = (np.stack([r[k] for r in rods]) for k in range(4))
         p = self.par.to_numpy()
-        p[0, L.P_H] *= 0.5
+        p[:, L.P_H] *= 0.5
+        for b, sc in enumerate(self.scenes):
+            p[b, L.P_CEXCL] = math.ceil(sc.contact.exclusion * 2.0 * sc.contact_radius / p[b, L.P_H] - 1e-9)
         self.h_grid = float(p[0, L.P_H])
-        a = self.scene.contact_radius
-        p[0, L.P_CEXCL] = math.ceil(self.scene.contact.exclusion * 2.0 * a / self.h_grid - 1e-9)
         self.par.from_numpy(p)
         self.set_state(x=x, v=v, omega=omega, spin=spin, project=True)
         self.regrids += 1
 
     # -- checkpoints --------------------------------------------------------
     def state_dict(self) -> dict:
-        """Everything needed to continue bit-for-bit: NumPy arrays + counters."""
+        """Everything needed to continue bit-for-bit: NumPy arrays + counters
+        (a single rod's arrays are stored without the batch axis)."""
+        pick = (lambda a: a[0]) if self.B == 1 else (lambda a: a)
         return {
-            "x": self.x.to_numpy()[0], "v": self.v.to_numpy()[0], "omega": self.omega.to_numpy()[0],
-            "spin": self.spin.to_numpy()[0], "par": self.par.to_numpy()[0],
+            "x": pick(self.x.to_numpy()), "v": pick(self.v.to_numpy()), "omega": pick(self.omega.to_numpy()),
+            "spin": pick(self.spin.to_numpy()), "par": pick(self.par.to_numpy()),
             "t0": np.float64(self.t0), "nsteps": np.int64(self.nsteps), "dt": np.float64(self.dt),
             "h_grid": np.float64(self.h_grid), "regrids": np.int64(self.regrids),
         }
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore a `state_dict` (same scene); continues exactly where it left off."""
-        x = np.asarray(state["x"], np.float64)
-        if x.shape[0] != self.n:
-            self._alloc(x.shape[0])
-        self.x.from_numpy(x[None])
-        self.v.from_numpy(np.asarray(state["v"], np.float64)[None])
-        self.omega.from_numpy(np.asarray(state["omega"], np.float64)[None])
-        self.spin.from_numpy(np.asarray(state["spin"], np.float64)[None])
-        self.par.from_numpy(np.asarray(state["par"], np.float64)[None])
+        """Restore a `state_dict` (same scenes); continues exactly where it left off."""
+        self.par.from_numpy(self._batched(state["par"], 1))
+        self.set_state(x=state["x"], v=state["v"], omega=state["omega"], spin=state["spin"], project=False)
         self.t0 = float(state["t0"])
         self.nsteps = int(state["nsteps"])
         self.dt = float(state["dt"])
@@ -243,43 +250,110 @@ class Simulation:
         self.regrids = int(state.get("regrids", 0))
 
     # -- output -------------------------------------------------------------
-    def snapshot(self) -> dict:
-        """NumPy copies of the state: x (N,3), v, omega (N,), spin (edges),
-        tension (edges), curvature (vertices), t and h."""
+    def _evaluate(self):
         I.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
                    self.closed, self.contact)
-        ws = self.ws.to_numpy()[0]
+
+    def snapshot(self, rod: int = 0) -> dict:
+        """NumPy copies of one rod's state: x (N,3), v, omega (N,), spin
+        (edges), tension (edges), curvature (vertices), t, h, min_distance
+        and (with contact) contact_energy."""
+        self._evaluate()
+        ws = self.ws.to_numpy()[rod]
         ne = self.n if self.closed else self.n - 1
-        x = self.x.to_numpy()[0]
+        x = self.x.to_numpy()[rod]
         snap = {
             "t": self.t,
-            "h": self.h,
+            "h": float(self.par.to_numpy()[rod, L.P_H]),
             "x": x,
-            "v": self.v.to_numpy()[0],
-            "omega": self.omega.to_numpy()[0],
-            "spin": self.spin.to_numpy()[0][:ne],
+            "v": self.v.to_numpy()[rod],
+            "omega": self.omega.to_numpy()[rod],
+            "spin": self.spin.to_numpy()[rod][:ne],
             "tension": ws[:ne, L.S_TEN].copy(),
             "curvature": D.curvature(x, self.closed),
         }
         if self.contact:
             snap["contact_energy"] = float(np.sum(ws[:, L.S_DEN]))
-        snap["min_distance"] = self.min_distance()
+        snap["min_distance"] = self.min_distance(rod)
         return snap
 
-    def min_distance(self) -> float:
+    def min_distance(self, rod: int = 0) -> float:
         """Smallest distance between points more than the contact exclusion apart."""
-        rows = np.zeros((1, self.n))
-        min_distance_rows(self.x, self.scene.contact_exclusion_nodes, rows, self.closed)
-        return float(rows.min())
+        excl = int(self.par.to_numpy()[rod, L.P_CEXCL])
+        rows = np.zeros((self.B, self.n))
+        min_distance_rows(self.x, excl, rows, self.closed)
+        return float(rows[rod].min())
 
-    def forces(self) -> np.ndarray:
+    def forces(self, rod: int = 0) -> np.ndarray:
         """Node forces q (everything but tension) at the current state."""
-        I.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
-                   self.closed, self.contact)
-        return self.wv.to_numpy()[0, :, L.V_Q].copy()
+        self._evaluate()
+        return self.wv.to_numpy()[rod, :, L.V_Q].copy()
 
-    def diagnostics(self, snap: dict | None = None) -> dict:
-        """The diagnostics columns (`diagnostics.COLUMNS`) at the current
-        state, or of `snap` if given (a snapshot of this simulation)."""
-        snap = self.snapshot() if snap is None else snap
-        return D.compute(snap, self.scene.material.gamma, self.scene.material.omega0, self.closed)
+    def diagnostics(self, snap: dict | None = None, rod: int = 0) -> dict:
+        """The diagnostics columns (`diagnostics.COLUMNS`) of one rod at the
+        current state, or of `snap` if given (a snapshot of that rod)."""
+        snap = self.snapshot(rod) if snap is None else snap
+        sc = self.scenes[rod]
+        return D.compute(snap, sc.material.gamma, sc.material.omega0, self.closed)
+
+
+def _refine(x, v, om, sp, closed):
+    """One rod's arrays with a node inserted in every edge (see `regrid`)."""
+    n = len(x)
+    xm = _midpoints(x, closed)
+    vm = _midpoints(v, closed)
+    om_m = _midpoints(om, closed)
+    new_n = 2 * n if closed else 2 * n - 1
+    ne = n if closed else n - 1
+    if not closed:
+        # trapezoid total exact: (h/2)(Σ w ω_old + Σ ω_mid) = h Σ w ω_old ⇔ Σ ω_mid = Σ w ω_old
+        om_m = om_m + (np.sum(D.vertex_weights(n, closed) * om) - np.sum(om_m)) / ne
+    xn = np.empty((new_n, 3))
+    vn = np.empty((new_n, 3))
+    omega = np.empty(new_n)
+    spin = np.zeros(new_n)
+    xn[0::2], xn[1::2] = x, xm
+    vn[0::2], vn[1::2] = v, vm
+    omega[0::2], omega[1::2] = om, om_m
+    # spin on the two halves of edge j: linear in j, (3m_j + m_{j∓1})/4; Σ h m is kept
+    m = sp[:ne]
+    if closed:
+        m_prev, m_next = np.roll(m, 1), np.roll(m, -1)
+    else:
+        m_prev = np.concatenate([m[:1], m[:-1]])
+        m_next = np.concatenate([m[1:], m[-1:]])
+    spin[0:2 * ne:2] = 0.25 * (3.0 * m + m_prev)
+    spin[1:2 * ne:2] = 0.25 * (3.0 * m + m_next)
+    return xn, vn, omega, spin
+
+
+class Ensemble(Simulation):
+    """A batch of rods advanced together: same topology, node count, contact
+    switch and growth; any other parameter (Γ, ω0, η, twist, perturbation,
+    seed, length) may differ per rod. On a CPU the rods run in parallel, one
+    thread per rod, in a single kernel launch per chunk of steps. The step is
+    the smallest of the rods' steps."""
+
+    def __init__(self, scenes, arch: str = "cpu"):
+        self._setup(list(scenes), arch)
+
+    @classmethod
+    def sweep(cls, scene: Scene, key: str, values, arch: str = "cpu") -> "Ensemble":
+        """One rod per value of a dotted scene key, e.g. sweep(s, "twist.total", [1.5, 1.6, …])."""
+        from .scene import scene_from_dict
+
+        sec, k = key.split(".")
+        scenes = []
+        for val in values:
+            raw = scene.as_dict()
+            raw[sec] = {kk: vv for kk, vv in raw[sec].items() if vv is not None}
+            raw[sec][k] = val
+            for s_ in raw:
+                if isinstance(raw[s_], dict):
+                    raw[s_] = {kk: vv for kk, vv in raw[s_].items() if vv is not None}
+            scenes.append(scene_from_dict(raw, name=scene.name))
+        return cls(scenes, arch=arch)
+
+    def all_diagnostics(self) -> list[dict]:
+        """Diagnostics of every rod."""
+        return [self.diagnostics(rod=b) for b in range(self.B)]

@@ -1,0 +1,73 @@
+"""Batched ensembles: many rods in the same kernel launches.
+
+The physics check here is the Zajac/Michell threshold √3/Γ (paper section
+6) located by parameter sweeps: the linear growth rate of a mode-2
+out-of-plane perturbation changes sign at a discrete threshold Tw_c(h) that
+converges to √3 as O(h²).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import taichirod as tr
+from taichirod.errors import UserError
+
+
+def out_of_plane(x):
+    c = x - x.mean(axis=0)
+    return np.linalg.svd(c, compute_uv=False)[-1] / math.sqrt(len(x))
+
+
+def test_ensemble_rods_equal_separate_simulations_bitwise():
+    base = tr.scene_from_dict({"rod": {"nodes": 24, "perturbation": 1e-2}, "twist": {"total": 1.5}})
+    ens = tr.Ensemble.sweep(base, "twist.total", [1.0, 1.5, 2.0, 2.5])
+    ens.step(300)
+    for b, sc in enumerate(ens.scenes):
+        sim = tr.Simulation(sc)
+        assert sim.dt == ens.dt
+        sim.step(300)
+        assert np.array_equal(sim.snapshot()["x"], ens.snapshot(b)["x"])
+        assert np.array_equal(sim.snapshot()["omega"], ens.snapshot(b)["omega"])
+        assert ens.diagnostics(rod=b)["Tw"] == sim.diagnostics()["Tw"]
+    assert len({d["Tw"] for d in ens.all_diagnostics()}) == 4
+
+
+def _threshold(n, tws, t_end=30.0, t_fit=10.0):
+    """Tw where the growth rate of log(out-of-plane amplitude) crosses zero."""
+    base = tr.scene_from_dict({"rod": {"nodes": n, "perturbation": 1e-6, "perturbation_shape": "mode",
+                                       "perturbation_mode": 2},
+                               "twist": {"total": 1.5}, "run": {"t_end": t_end, "output_interval": 1.0}})
+    ens = tr.Ensemble.sweep(base, "twist.total", tws)
+    ts, amps = [], []
+    for k in range(int(t_end) + 1):
+        ens.advance_to(float(k))
+        ts.append(ens.t)
+        amps.append([out_of_plane(ens.snapshot(b)["x"]) for b in range(ens.B)])
+    ts, amps = np.array(ts), np.array(amps)
+    sel = ts >= t_fit
+    rates = np.array([np.polyfit(ts[sel], np.log(amps[sel, j]), 1)[0] for j in range(len(tws))])
+    assert np.all(np.diff(rates) > 0), rates          # the rate rises with twist
+    j = int(np.where(np.diff(np.sign(rates)) > 0)[0][0])
+    return tws[j] - rates[j] * (tws[j + 1] - tws[j]) / (rates[j + 1] - rates[j])
+
+
+def test_zajac_threshold_converges_to_sqrt3_at_second_order():
+    # Γ = 1: Tw_c(N=48) and Tw_c(N=96) from sweeps; their distances to √3 shrink
+    # 4× (order 2 ± 0.4) and the Richardson value (4·Tw_c(96) − Tw_c(48))/3
+    # equals √3 to 2e-3 (measured: 1.75594, 1.73806 → 1.73210; √3 = 1.73205).
+    t48 = _threshold(48, [1.72, 1.74, 1.76, 1.78])
+    t96 = _threshold(96, [1.72, 1.74, 1.76, 1.78])
+    s3 = math.sqrt(3.0)
+    assert t48 > t96 > s3
+    order = math.log2((t48 - s3) / (t96 - s3))
+    assert 1.6 < order < 2.4, (t48, t96, order)
+    assert abs((4 * t96 - t48) / 3 - s3) < 2e-3, (t48, t96)
+
+
+def test_ensemble_refuses_rods_of_different_shape():
+    a = tr.scene_from_dict({"rod": {"nodes": 24}})
+    b = tr.scene_from_dict({"rod": {"nodes": 32}})
+    with pytest.raises(UserError, match="rod.nodes"):
+        tr.Ensemble([a, b])
