@@ -71,3 +71,26 @@ def test_ensemble_refuses_rods_of_different_shape():
     b = tr.scene_from_dict({"rod": {"nodes": 32}})
     with pytest.raises(UserError, match="rod.nodes"):
         tr.Ensemble([a, b])
+
+
+@pytest.mark.parametrize("raw", [
+    {"rod": {"nodes": 48, "length": 3.14159, "perturbation": 0.05}, "twist": {"total": 5.0},
+     "contact": {"enabled": True}},
+    {"rod": {"topology": "open", "shape": "arc", "nodes": 17, "perturbation": 0.01}, "material": {"omega0": 4.0},
+     "growth": {"rate": 0.5}},
+], ids=["closed-contact", "open-growth"])
+def test_parallel_kernels_match_serial(raw, monkeypatch):
+    # The GPU / very-large-rod path (one launch per RK4 stage, parallel loops
+    # over (rod, node)) computes exactly what the serial CPU path computes.
+    import taichirod.simulation as S
+
+    scene = tr.scene_from_dict(raw)
+    serial = tr.Simulation(scene)
+    serial.step(400)
+    monkeypatch.setattr(S, "PARALLEL_NODES_CPU", 1)
+    parallel = tr.Simulation(scene)
+    parallel.step(400)
+    assert parallel.n == serial.n
+    a, b = serial.snapshot(), parallel.snapshot()
+    for key in ("x", "v", "omega", "spin", "tension"):
+        assert np.max(np.abs(a[key] - b[key])) <= 1e-13 * (1.0 + np.max(np.abs(a[key]))), key
