@@ -27,25 +27,35 @@ from .diagnostics import COLUMNS
 from .errors import UserError
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write `text` to a temporary name in the same folder, fsync, rename."""
+def atomic_write_text(path: Path, text: str, fsync: bool = True) -> None:
+    """Write `text` to a temporary name in the same folder, (fsync,) rename."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         with open(tmp, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
             fh.flush()
-            os.fsync(fh.fileno())
+            if fsync:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
 
 
-def _fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
+def fsync_path(path: Path) -> None:
+    """fsync a file or (best effort: not every platform opens one) a folder."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        if Path(path).is_dir():
+            return
+        raise
     try:
         os.fsync(fd)
+    except OSError:
+        if not Path(path).is_dir():
+            raise
     finally:
         os.close(fd)
 
@@ -84,12 +94,13 @@ def snapshot_mesh(snap: dict, closed: bool) -> meshio.Mesh:
     return meshio.Mesh(x, [("line", edge_cells(n, closed))], point_data=point_data, cell_data=cell_data)
 
 
-def write_vtu(path: Path, snap: dict, closed: bool) -> None:
+def write_vtu(path: Path, snap: dict, closed: bool, fsync: bool = True) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.vtu")
     try:
         meshio.write(tmp, snapshot_mesh(snap, closed), file_format="vtu", binary=True)
-        _fsync_file(tmp)
+        if fsync:
+            fsync_path(tmp)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -118,8 +129,11 @@ class OutputWriter:
     """Writes one run's folder: <name>.pvd, frames/, diagnostics.csv, scene.toml.
 
     Per output time: the VTU (atomic), then the PVD listing it (atomic), then
-    the diagnostics row (flushed). A crash at any point leaves a PVD that
-    lists only complete frames and a CSV whose rows are all complete.
+    the diagnostics row (flushed). A crash of the process at any point leaves
+    a PVD that lists only complete frames and a CSV whose rows are all
+    complete. Frames are not fsynced one by one (that costs milliseconds
+    each); `state()`, which a checkpoint records, fsyncs everything written
+    since the last call first, so what a checkpoint lists is on disk.
 
     `resume_state` (an earlier `state()`, from a checkpoint) reopens the folder
     where that state left it: PVD entries and CSV rows after it, and frame
@@ -136,6 +150,7 @@ class OutputWriter:
         self.csv_path = self.out / "diagnostics.csv"
         self.entries: list[tuple[float, str]] = []
         self.csv_rows = 0
+        self._unsynced: list[Path] = []
         self.remove_temp_files()
         if resume_state is None:
             self._csv_fh = open(self.csv_path, "w", newline="", encoding="utf-8")
@@ -150,9 +165,7 @@ class OutputWriter:
     # -- state (for checkpoints) ----------------------------------------------
     def state(self) -> dict:
         """What a checkpoint needs to reopen the folder exactly here."""
-        if not self._csv_fh.closed:
-            self._csv_fh.flush()
-            os.fsync(self._csv_fh.fileno())
+        self.sync()
         return {"entries": [(float(t), f) for t, f in self.entries], "csv_rows": self.csv_rows,
                 "csv_bytes": self.csv_path.stat().st_size}
 
@@ -185,6 +198,20 @@ class OutputWriter:
                             f"expected {nrows}): the folder was changed after it; rerun with --force")
         self.csv_rows = nrows
 
+    def sync(self) -> None:
+        """fsync the frames, PVD and CSV written since the last call, and the folders."""
+        for f in self._unsynced:
+            if f.exists():
+                fsync_path(f)
+        self._unsynced.clear()
+        if self.pvd_path.exists():
+            fsync_path(self.pvd_path)
+        if not self._csv_fh.closed:
+            self._csv_fh.flush()
+            os.fsync(self._csv_fh.fileno())
+        fsync_path(self.frames_dir)
+        fsync_path(self.out)
+
     def remove_temp_files(self) -> None:
         """Temporary files a killed writer left behind."""
         for folder in (self.out, self.frames_dir):
@@ -203,9 +230,10 @@ class OutputWriter:
     def write_frame(self, snap: dict) -> Path:
         k = len(self.entries)
         rel = f"frames/{self.name}_{k:05d}.vtu"
-        write_vtu(self.out / rel, snap, self.closed)
+        write_vtu(self.out / rel, snap, self.closed, fsync=False)
+        self._unsynced.append(self.out / rel)
         self.entries.append((float(snap["t"]), rel))
-        atomic_write_text(self.pvd_path, pvd_text(self.entries))
+        atomic_write_text(self.pvd_path, pvd_text(self.entries), fsync=False)
         return self.out / rel
 
     def write_row(self, diag: dict) -> None:
@@ -215,8 +243,7 @@ class OutputWriter:
 
     def close(self) -> None:
         if not self._csv_fh.closed:
-            self._csv_fh.flush()
-            os.fsync(self._csv_fh.fileno())
+            self.sync()
             self._csv_fh.close()
 
 
