@@ -74,7 +74,9 @@ def cmd_run(args) -> int:
         scene = _load(args)
         out = Path(args.out) if args.out else None
     res = run_scene(scene, out, arch=args.arch, force=args.force, progress=not args.quiet,
-                    resume=args.resume is not None, checkpoint_every=args.checkpoint_every)
+                    resume=args.resume is not None,
+                    checkpoint_every=(scene.run.checkpoint_every if args.checkpoint_every is None
+                                      else args.checkpoint_every))
     d = res.last
     if res.already_complete:
         print(f"{res.out_dir} is already complete ({res.frames} frames, t = {d['t']:.6g}): nothing to do")
@@ -126,9 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", default=None, metavar="OUT",
                    help="continue the run in OUT from OUT/checkpoint.npz with OUT/scene.toml (frames and "
                         "rows after the checkpoint are dropped); --t-end may extend it")
-    r.add_argument("--checkpoint-every", type=_nonneg_int, default=10, metavar="K",
+    r.add_argument("--checkpoint-every", type=_nonneg_int, default=None, metavar="K",
                    help="write OUT/checkpoint.npz every K output frames (0: only at frame 0, on "
-                        "SIGINT/SIGTERM, on a blow-up and at the end); default 10")
+                        "SIGINT/SIGTERM, on a blow-up and at the end); default: run.checkpoint_every (10)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 

@@ -46,8 +46,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "rod": {
         "topology": Key("str", "closed", "closed ring or open rod with free ends", choices=("closed", "open")),
-        "length": Key("float", 2 * math.pi, "total arclength L at t = 0", _pos, "> 0"),
-        "nodes": Key("int", 64, "number of discretization nodes N", lambda v: v >= 4, ">= 4"),
+        "length": Key("float", 2 * math.pi, "total arclength L at t = 0", lambda v: 0 < v <= 1e9, "in (0, 1e9]"),
+        "nodes": Key("int", 64, "number of discretization nodes N", lambda v: 4 <= v <= 10_000_000,
+                     "in [4, 10⁷]"),
         "shape": Key("str", None, "initial centreline: closed 'circle'; open 'line' or 'arc'",
                      choices=("circle", "line", "arc")),
         "arc_angle": Key("float", None, "open 'arc': total turning angle in radians (default 1.0)", lambda v: 0 < v < 2 * math.pi,
@@ -84,7 +85,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "growth": {
         "rate": Key("float", 0.0, "prescribed uniform growth rate r: arclength grows as e^{rt} (0: inextensible)",
-                    _nonneg, ">= 0"),
+                    lambda v: 0 <= v <= 100, "in [0, 100]"),
         "regrid": Key("bool", True, "insert a node in every edge after each doubling of the arclength"),
     },
     "run": {
@@ -93,6 +94,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "dt_safety": Key("float", 0.25, "'auto' step: dt = dt_safety·h²·√Γ (capped by damping and twist waves)",
                          lambda v: 0 < v <= 0.6, "in (0, 0.6]"),
         "output_interval": Key("float", 0.5, "time between output frames and diagnostics rows", _pos, "> 0"),
+        "checkpoint_every": Key("int", 10, "write checkpoint.npz every K output frames (0: only at start/stop)",
+                                _nonneg, ">= 0"),
     },
 }
 
@@ -298,6 +301,9 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
         **{sec: Section(tuple(resolved[sec].items())) for sec in SCHEMA if sec},
         source=source,
     )
+    if scene.contact.radius != AUTO and not (1e-6 * rod["length"] <= scene.contact.radius <= 0.25 * rod["length"]):
+        raise SceneError("contact.radius", f"expected a radius between 1e-6·L and L/4 (L = rod.length = "
+                                           f"{rod['length']:g}), got {scene.contact.radius!r}")
     if scene.contact.enabled:
         excl = scene.contact_exclusion_nodes
         room = scene.rod.nodes // 2 if closed else scene.rod.nodes - 1
