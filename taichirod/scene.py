@@ -80,7 +80,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "strength": Key("float", 1.0, "pair strength k in units of Γ⁻¹/a³", _pos, "> 0"),
         "cutoff": Key("float", 1.5, "cutoff distance in units of 2a (potential force-shifted there)",
                       lambda v: v > 1.0, "> 1"),
-        "exclusion": Key("float", 3.0, "pairs closer than exclusion·2a in arclength are skipped",
+        "exclusion": Key("float", 1.6, "pairs closer than exclusion·2a in arclength are skipped",
                          lambda v: v >= 0.5, ">= 0.5"),
     },
     "growth": {

@@ -431,3 +431,19 @@ def test_without_contact_the_clover_start_unwinds_through_itself():
     # Tw = Lk is now below the Zajac threshold √3: the ring returns to a circle
     assert classify(run["sim"].snapshot()["x"]).kind == "circle"
     assert abs(c["Wr"][-1]) < 1e-3
+
+
+def test_thick_rod_contact_holds_link_with_default_exclusion():
+    # A thick rod (N = 64 on L = π: a = 2.5h, a/L = 0.039). The default
+    # exclusion (1.6·2a of arclength, just beyond the 1.5·2a cutoff) keeps Lk to
+    # 1e-6 through t = 2; with exclusion = 3.0 the same run passes through
+    # itself (Lk 5 → 3 at t ≈ 1.45) inside the excluded window.
+    sc = tr.load_scene(SCENES / "clover.toml", {"rod.nodes": 64, "run.t_end": 2.0,
+                                                    "contact.exclusion": 1.6})
+    sim = tr.Simulation(sc)
+    lk0 = sim.diagnostics()["Lk"]
+    for k in range(1, 21):
+        sim.advance_to(0.1 * k)
+        d = sim.diagnostics()
+        assert abs(d["Lk"] - lk0) < 1e-6, (sim.t, d["Lk"] - lk0)
+        assert d["min_distance"] > 0.8 * 2 * sc.contact_radius
