@@ -201,7 +201,11 @@ def _cross(base: dict, draw):
     if closed:
         cases.append((("set", "rod", "arc_angle", draw(st.floats(0.1, 6.0))), "rod.arc_angle"))
     if "contact" in SCHEMA:
-        cases.append((("set", "contact", "enabled", True), "rod.nodes"))
+        if closed:   # 16 nodes: the default contact exclusion (8 nodes) leaves no pair
+            cases.append((("set", "contact", "enabled", True), "rod.nodes"))
+        else:        # a radius above L/4
+            cases.append((("set", "contact", "radius", base["rod"]["length"] * draw(st.floats(0.26, 10.0))),
+                          "contact.radius"))
     assert h > 0
     return draw(st.sampled_from(cases))
 
