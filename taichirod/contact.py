@@ -116,17 +116,28 @@ def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), b0, 
 
 
 @ti.func
+def pair_term(wv: ti.template(), par: ti.template(), b, i, j, n, closed: ti.template()):
+    """(force on i, pair energy, 1) from node j if the pair interacts, else zeros."""
+    rc = par[b, L.P_CCUT]
+    df = ti.Vector([0.0, 0.0, 0.0])
+    de = 0.0
+    hit = 0
+    if arc_separation(i, j, n, closed) > ti.cast(par[b, L.P_CEXCL], ti.i32):
+        r = wv[b, i, L.V_XS] - wv[b, j, L.V_XS]
+        if r.dot(r) < rc * rc:
+            kh2 = par[b, L.P_CSTR] * par[b, L.P_H] * par[b, L.P_H]
+            df, de = pair_force(r, 2.0 * par[b, L.P_CRAD], rc, kh2)
+            hit = 1
+    return df, de, hit
+
+
+@ti.func
 def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.template(), b, i, n,
                         closed: ti.template()):
     """(force, half pair energy, pair count, Σ j) of node i from its hash neighbours."""
     m = table_size(n)
-    a = par[b, L.P_CRAD]
-    rc = par[b, L.P_CCUT]
-    kh2 = par[b, L.P_CSTR] * par[b, L.P_H] * par[b, L.P_H]
-    excl = ti.cast(par[b, L.P_CEXCL], ti.i32)
     base_list = m + 1
     base_cell = m + 1 + n
-    xi = wv[b, i, L.V_XS]
     ci = ti.Vector([cells[b, base_cell + 3 * i], cells[b, base_cell + 3 * i + 1], cells[b, base_cell + 3 * i + 2]])
     f = ti.Vector([0.0, 0.0, 0.0])
     en = 0.0
@@ -139,38 +150,28 @@ def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.templat
             j = cells[b, base_list + q]
             same = (cells[b, base_cell + 3 * j] == c[0] and cells[b, base_cell + 3 * j + 1] == c[1]
                     and cells[b, base_cell + 3 * j + 2] == c[2])
-            if same and arc_separation(i, j, n, closed) > excl:
-                r = xi - wv[b, j, L.V_XS]
-                if r.dot(r) < rc * rc:
-                    df, de = pair_force(r, 2.0 * a, rc, kh2)
-                    f += df
-                    en += 0.5 * de
-                    count += 1
-                    jsum += j
+            if same:
+                df, de, hit = pair_term(wv, par, b, i, j, n, closed)
+                f += df
+                en += 0.5 * de
+                count += hit
+                jsum += hit * j
     return f, en, count, jsum
 
 
 @ti.func
 def brute_node_contact(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
     """The same sum over all j (O(N) per node): the reference for the hash."""
-    a = par[b, L.P_CRAD]
-    rc = par[b, L.P_CCUT]
-    kh2 = par[b, L.P_CSTR] * par[b, L.P_H] * par[b, L.P_H]
-    excl = ti.cast(par[b, L.P_CEXCL], ti.i32)
-    xi = wv[b, i, L.V_XS]
     f = ti.Vector([0.0, 0.0, 0.0])
     en = 0.0
     count = 0
     jsum = 0
     for j in range(n):
-        if arc_separation(i, j, n, closed) > excl:
-            r = xi - wv[b, j, L.V_XS]
-            if r.dot(r) < rc * rc:
-                df, de = pair_force(r, 2.0 * a, rc, kh2)
-                f += df
-                en += 0.5 * de
-                count += 1
-                jsum += j
+        df, de, hit = pair_term(wv, par, b, i, j, n, closed)
+        f += df
+        en += 0.5 * de
+        count += hit
+        jsum += hit * j
     return f, en, count, jsum
 
 

@@ -22,6 +22,8 @@ import pytest
 
 import taichirod as tr
 
+from twist_reference import reference_twist
+
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "bsubtilis.toml"
 SCENE_R001 = SCENE.with_name("bsubtilis_r001.toml")
 
@@ -54,34 +56,6 @@ def _exact_growth_checks(sc, d):
     length_err = np.max(np.abs(d["length"] / (sc.rod.length * np.exp(sc.growth.rate * d["t"])) - 1.0))
     assert length_err < 1e-6, length_err                       # measured ~1e-13
     assert np.max(d["edge_error"]) < 1e-6, np.max(d["edge_error"])   # measured ~1e-14
-
-
-def _reference_twist(L0, omega0, r, eta2, t_end, m_nodes=201, dt=1e-3):
-    """Independent 1-D solution for ω on a straight growing rod, in material
-    coordinates σ ∈ [0, L0], A = e^{rt} (paper eq. 13 as a first-order system):
-        ∂t m = (1/A) ∂σ ω − η2 m,   ∂t ω = (1/A) ∂σ m − r ω,   ω = ω0 at both ends;
-    ω at nodes, m at midpoints, classical RK4. Returns (σ/L0, ω)."""
-    dsig = L0 / (m_nodes - 1)
-    omega = np.full(m_nodes, float(omega0))
-    m = np.zeros(m_nodes - 1)
-
-    def rhs(t, om, mm):
-        a = math.exp(r * t)
-        dm = np.diff(om) / (a * dsig) - eta2 * mm
-        dw = np.zeros_like(om)
-        dw[1:-1] = np.diff(mm) / (a * dsig) - r * om[1:-1]
-        return dw, dm
-
-    t = 0.0
-    for _ in range(int(round(t_end / dt))):
-        k1 = rhs(t, omega, m)
-        k2 = rhs(t + dt / 2, omega + dt / 2 * k1[0], m + dt / 2 * k1[1])
-        k3 = rhs(t + dt / 2, omega + dt / 2 * k2[0], m + dt / 2 * k2[1])
-        k4 = rhs(t + dt, omega + dt * k3[0], m + dt * k3[1])
-        omega = omega + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        m = m + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        t += dt
-    return np.linspace(0.0, 1.0, m_nodes), omega
 
 
 def _branch_contacts(sc, snap):
@@ -150,7 +124,7 @@ def test_bsubtilis_first_20_time_units_straighten_and_build_a_twist_deficit():
 
     om = snaps[20.0]["omega"]
     frac = np.linspace(0.0, 1.0, len(om))
-    ref_frac, ref = _reference_twist(sc.rod.length, om0, sc.growth.rate, sc.drag.eta2, 20.0)
+    ref_frac, ref = reference_twist(sc.rod.length, om0, sc.growth.rate, sc.drag.eta2, 20.0, m_nodes=201, dt=1e-3)
     err = np.max(np.abs(om - np.interp(frac, ref_frac, ref)))
     assert err < 1e-2, err
     assert np.argmin(om) in (len(om) // 2 - 1, len(om) // 2, len(om) // 2 + 1)   # the deficit is central
