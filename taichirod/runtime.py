@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import warnings
+import sys
 
 _STATE = {"arch": None}
 
@@ -13,6 +13,7 @@ _STATE = {"arch": None}
 def _has_gpu() -> bool:
     import taichi as ti
 
+    ti.set_logging_level(ti.ERROR)     # the probes log "[W] libcuda.so lib not found" otherwise
     for arch in (ti.cuda, ti.vulkan, ti.metal):
         try:
             if ti.lang.misc.is_arch_supported(arch):
@@ -40,7 +41,7 @@ def init_taichi(arch: str = "cpu") -> str:
     if arch in ("gpu", "auto"):
         use_gpu = _has_gpu()
         if not use_gpu and arch == "gpu":
-            warnings.warn("no GPU found: running on the CPU", RuntimeWarning, stacklevel=2)
+            print("taichirod: warning: no GPU found (CUDA, Vulkan or Metal): running on the CPU", file=sys.stderr)
     kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN)
     cache = os.environ.get("TAICHIROD_CACHE")
     if cache:

@@ -94,6 +94,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "dt_safety": Key("float", 0.25, "'auto' step: dt = dt_safety·h²·√Γ (capped by damping and twist waves)",
                          lambda v: 0 < v <= 0.6, "in (0, 0.6]"),
         "output_interval": Key("float", 0.5, "time between output frames and diagnostics rows", _pos, "> 0"),
+        "allow_unstable_dt": Key("bool", False, "accept a hand-set run.dt above the stability limit "
+                                 "(the run then stops with exit code 3 if it blows up)"),
         "checkpoint_every": Key("int", 10, "write checkpoint.npz every K output frames (0: only at start/stop)",
                                 _nonneg, ">= 0"),
     },
@@ -310,19 +312,26 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
         if excl >= room - 1:
             raise SceneError("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
                                           f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
-    if run["dt"] != AUTO:
-        limit = stable_dt_estimate(scene)
-        if run["dt"] > 4.0 * limit:
-            raise SceneError("run.dt", f"expected a step below the stability estimate 4·{limit:.3g} "
-                                       f"(h = {scene.h:.3g}, Γ = {scene.material.gamma:g}), got {run['dt']}")
+    if run["dt"] != AUTO and not run["allow_unstable_dt"]:
+        limit = stability_limit(scene)
+        if run["dt"] > limit:
+            raise SceneError("run.dt", f"expected a step at most the stability limit {limit:.3g} "
+                                       f"(h = {scene.h:.3g}, Γ = {scene.material.gamma:g}), got {run['dt']}; "
+                                       f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
     return scene
 
 
-def stable_dt_estimate(scene: Scene) -> float:
-    """Explicit-RK4 step estimate: bending waves (dt ~ h²√Γ), twist waves
-    (speed 1: dt ~ h) and drag (dt ~ 1/η)."""
+def stability_limit(scene: Scene) -> float:
+    """The largest hand-set step accepted: 2.4× the default 'auto' step
+    (bending: 0.6·h²√Γ; RK4 was seen to blow up at ≈ 0.7·h²√Γ)."""
+    return 2.4 * stable_dt_estimate(scene, safety=0.25)
+
+
+def stable_dt_estimate(scene: Scene, safety: float | None = None) -> float:
+    """Explicit-RK4 step estimate ('auto'): bending waves (dt = safety·h²√Γ),
+    twist waves (speed 1: dt ~ h), contact stiffness and drag (dt ~ 1/η)."""
     h = scene.h
-    s = scene.run.dt_safety
+    s = scene.run.dt_safety if safety is None else safety
     dt = s * h * h * math.sqrt(scene.material.gamma)
     dt = min(dt, 1.0 * h)
     if scene.contact.enabled:

@@ -278,11 +278,13 @@ class Simulation:
         return snap
 
     def min_distance(self, rod: int = 0) -> float:
-        """Smallest distance between points more than the contact exclusion apart."""
+        """Smallest distance between points more than the contact exclusion
+        apart along the rod (inf when the rod is too short to have such a pair)."""
         excl = int(self.par.to_numpy()[rod, L.P_CEXCL])
         rows = np.zeros((self.B, self.n))
         min_distance_rows(self.x, excl, rows, self.closed)
-        return float(rows[rod].min())
+        d = float(rows[rod].min())
+        return math.inf if d >= 1e299 else d      # no pair beyond the exclusion (a very short rod)
 
     def forces(self, rod: int = 0) -> np.ndarray:
         """Node forces q (everything but tension) at the current state."""

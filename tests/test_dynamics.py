@@ -88,6 +88,7 @@ def test_edge_lengths_held_and_link_conserved_through_buckling():
     sim = tr.Simulation(sc)
     lk0 = sim.diagnostics()["Lk"]
     lk_drift = 0.0
+    wr_tracked = 0.0
     tracking = True
     jump = None
     for k in range(1, 301):
@@ -102,9 +103,11 @@ def test_edge_lengths_held_and_link_conserved_through_buckling():
                 tracking = False            # near-crossing: strands may pass from here on
             else:
                 lk_drift = max(lk_drift, abs(dlk))
+                wr_tracked = max(wr_tracked, abs(d["Wr"]))
         elif jump is None and abs(dlk) > 0.5:
             jump = dlk
     assert sim.nsteps >= 10_000, sim.nsteps
+    assert wr_tracked > 0.5, wr_tracked      # Lk was tracked well into the buckling (twist → writhe)
     assert lk_drift < 1e-6, lk_drift
     assert jump is not None, "the ring should pass through itself without contact"
     assert abs(abs(jump) - 2.0) < 1e-6, jump

@@ -38,6 +38,26 @@ def test_length_grows_exponentially_with_equal_edges_across_doublings():
     assert counts == [17, 33, 65, 129], counts          # e^{2.5} ≈ 12.2: three doublings
 
 
+def test_every_automatic_regrid_conserves_twist_exactly(monkeypatch):
+    # The regrids that `step` triggers by itself (three doublings of an open rod
+    # with ω0 ≠ 0 and a non-uniform twist): Tw just before and just after each
+    # one agree to 1e-12 relative, and N → 2N − 1 each time.
+    seen = []
+    original = tr.Simulation.regrid
+
+    def recording(self):
+        n0, tw0 = self.n, self.diagnostics()["Tw"]
+        original(self)
+        seen.append((n0, self.n, tw0, self.diagnostics()["Tw"]))
+
+    monkeypatch.setattr(tr.Simulation, "regrid", recording)
+    sim = tr.Simulation(grower(twist__total=1.0, twist__modulation=0.5))
+    sim.advance_to(22.0)
+    assert [(a, b) for a, b, _, _ in seen] == [(17, 33), (33, 65), (65, 129)]
+    for _, _, before, after in seen:
+        assert abs(after - before) < 1e-12 * abs(before), (before, after)
+
+
 def test_regrid_conserves_twist_exactly_and_keeps_energy_and_edges():
     # Across a regrid: total twist (trapezoid) conserved to 1e-12 relative; edges
     # exact (< 1e-12 relative); bending energy continuous (4-point midpoints:

@@ -67,3 +67,23 @@ def test_bad_scene_exits_2_with_one_line_naming_the_key(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "rod.nodes" in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("scene", sorted(p.name for p in (ROOT / "scenes").glob("*.toml")))
+def test_bundled_scenes_validate(scene, capsys):
+    # every shipped scene passes `taichirod check`, which prints it resolved
+    assert main(["check", str(ROOT / "scenes" / scene)]) == 0
+    out = capsys.readouterr().out
+    assert "[rod]" in out and "# resolved: h = " in out
+
+
+def test_misspelled_key_suggests_the_nearest_valid_key(tmp_path, capsys):
+    bad = tmp_path / "typo.toml"
+    bad.write_text("[rod]\nnode = 32\n[materail]\ngamma = 1.0\n")
+    assert main(["check", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "materail" in err and "did you mean 'material'?" in err, err
+    bad.write_text("[rod]\nnode = 32\n")
+    assert main(["check", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "rod.node" in err and "did you mean 'nodes'?" in err, err

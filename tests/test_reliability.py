@@ -113,6 +113,9 @@ def assert_folder_consistent(out: Path, complete_frames: int | None = None):
 def _scene(kind: str, folder: Path):
     if kind == "closed":
         return load_scene(write_scene(folder, t_end=3.0, interval=0.1))
+    if kind == "growth":   # doublings at t = 0.69 and 1.39: regrids before and after the stop
+        return load_scene(OPEN_SCENE, {"rod.nodes": 24, "run.t_end": 1.5, "run.output_interval": 0.1,
+                                       "growth.rate": 1.0})
     return load_scene(OPEN_SCENE, {"rod.nodes": 24, "run.t_end": 1.5, "run.output_interval": 0.1})
 
 
@@ -120,7 +123,7 @@ def _scene(kind: str, folder: Path):
 def references(tmp_path_factory):
     base = tmp_path_factory.mktemp("ref")
     out = {}
-    for kind in ("closed", "open"):
+    for kind in ("closed", "open", "growth"):
         ref = base / kind
         runner.run_scene(_scene(kind, base), ref, progress=False)
         out[kind] = ref
@@ -142,7 +145,7 @@ class _SignalAfter(Simulation):
             os.kill(os.getpid(), signal.SIGTERM)
 
 
-@pytest.mark.parametrize("kind", ["closed", "open"])
+@pytest.mark.parametrize("kind", ["closed", "open", "growth"])
 @pytest.mark.parametrize("where", ["frame", "mid-interval"])
 def test_resume_equals_uninterrupted(kind, where, references, tmp_path, capsys, monkeypatch):
     scene = _scene(kind, tmp_path)
@@ -181,6 +184,8 @@ def test_resume_equals_uninterrupted(kind, where, references, tmp_path, capsys, 
     last = read_pvd(out / f"{scene.name}.pvd")[-1][1]
     a, b = meshio.read(out / last), meshio.read(references[kind] / last)
     assert np.array_equal(a.points, b.points)
+    if kind == "growth":
+        assert len(a.points) == 93                    # 24 → 47 → 93: both regrids happened
     # and resuming a finished run changes nothing
     code, stdout, _ = run_cli(capsys, ["run", "--resume", str(out), "--quiet"])
     assert code == 0 and "already complete" in stdout
@@ -315,13 +320,25 @@ def test_signal_writes_checkpoint_and_resume_finishes(sig, long_reference, tmp_p
 
 
 # -- blow-up ----------------------------------------------------------------------------------------
-def test_unstable_dt_stops_with_code_3(tmp_path, capsys):
-    """run.dt ≈ 3.5x the stability estimate (4x is refused at validation): the
-    energy grows; the run stops, keeps the last good frame and its state."""
+def test_unstable_dt_is_refused_unless_allowed(tmp_path, capsys):
+    """A hand-set run.dt 10x the auto step is refused at validation (exit 2,
+    naming run.dt, nothing written) unless run.allow_unstable_dt = true."""
     scene = write_scene(tmp_path, t_end=2.0, interval=0.1)
     est = runner.stable_dt_estimate(load_scene(scene))
     out = tmp_path / "run"
-    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", "--set", f"run.dt={3.5 * est}"])
+    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", "--set", f"run.dt={10 * est}"])
+    assert code == 2 and "run.dt" in err and "allow_unstable_dt" in err and len(err.splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_unstable_dt_stops_with_code_3(tmp_path, capsys):
+    """run.dt = 10x the auto step, allowed by run.allow_unstable_dt: the energy
+    grows; the run stops, keeps the last good frame and its state."""
+    scene = write_scene(tmp_path, t_end=2.0, interval=0.1)
+    est = runner.stable_dt_estimate(load_scene(scene))
+    out = tmp_path / "run"
+    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", "--set", f"run.dt={10 * est}",
+                                    "--set", "run.allow_unstable_dt=true"])
     assert code == 3, err
     lines = err.splitlines()
     assert len(lines) == 1 and "Traceback" not in err
