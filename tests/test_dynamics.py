@@ -219,3 +219,23 @@ def test_deterministic(topology):
     for s in x:
         s.step(300)
     assert np.array_equal(x[0].snapshot()["x"], x[1].snapshot()["x"])
+
+
+@pytest.mark.parametrize("name", ["zajac_stable", "zajac_unstable"])
+def test_shipped_zajac_scenes(name):
+    # The bundled scenes themselves (N = 64, Γ = 1): Tw = 1.5 decays back to the
+    # circle (out-of-plane amplitude < 1e-3 of its start by t = 30; measured
+    # 5e-8), Tw = 2.0 grows ≥ 10× (measured 44×) before it passes through itself.
+    from pathlib import Path
+
+    sc = tr.load_scene(Path(__file__).resolve().parents[1] / "scenes" / f"{name}.toml")
+    sim = tr.Simulation(sc)
+    a0 = out_of_plane(sim.snapshot()["x"])
+    amps = []
+    for k in range(1, 31):
+        sim.advance_to(float(k))
+        amps.append(out_of_plane(sim.snapshot()["x"]))
+    if name == "zajac_stable":
+        assert amps[-1] < 1e-3 * a0, amps[-1] / a0
+    else:
+        assert max(amps) >= 10.0 * a0, max(amps) / a0
