@@ -73,17 +73,31 @@ def cmd_run(args) -> int:
             raise UserError("run: expected a scene file (or --resume OUT)")
         scene = _load(args)
         out = Path(args.out) if args.out else None
+    if args.render:
+        from .render import movie_requirements
+
+        movie_requirements()  # refuse before the run, not after it
     res = run_scene(scene, out, arch=args.arch, force=args.force, progress=not args.quiet,
                     resume=args.resume is not None,
                     checkpoint_every=(scene.run.checkpoint_every if args.checkpoint_every is None
                                       else args.checkpoint_every))
     d = res.last
     if res.already_complete:
-        print(f"{res.out_dir} is already complete ({res.frames} frames, t = {d['t']:.6g}): nothing to do")
-        return 0
+        print(f"{res.out_dir} is already complete ({res.frames} frames, t = {d['t']:.6g}): "
+              + ("rendering the movie only" if args.render else "nothing to do"))
+        return _render_run(res.out_dir, args)
     how = f"resumed at t = {res.resumed_from:.6g}, " if res.resumed_from is not None else ""
     print(f"wrote {res.frames} frames to {res.out_dir} ({how}{res.steps} steps, {res.wall_s:.1f} s): "
           f"t = {d['t']:.6g}, Tw = {d['Tw']:.6f}, Wr = {d['Wr']:.6f}, Lk = {d['Lk']:.6f}, E = {d['energy']:.6g}")
+    return _render_run(res.out_dir, args)
+
+
+def _render_run(out: Path, args) -> int:
+    """`run --render`: OUT/movie.mp4 of the finished run, as `taichirod render OUT` makes it."""
+    if args.render:
+        from .render import render_movie
+
+        print(render_movie(out, progress=not args.quiet))
     return 0
 
 
@@ -131,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoint-every", type=_nonneg_int, default=None, metavar="K",
                    help="write OUT/checkpoint.npz every K output frames (0: only at frame 0, on "
                         "SIGINT/SIGTERM, on a blow-up and at the end); default: run.checkpoint_every (10)")
+    r.add_argument("--render", action="store_true",
+                   help="after a successful run, render OUT/movie.mp4 (as `taichirod render OUT`; needs pyvista)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 

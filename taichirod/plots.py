@@ -5,7 +5,10 @@ Writes, inside OUT:
   energy.png        energy components vs t from diagnostics.csv (total, kinetic, spin, bending, twist and,
                     when non-zero, contact), linear scale above and log scale below;
   twist_writhe.png  (a) Lk (dashed) and Wr (solid) vs t, (b) Tw vs t, like the paper's Fig. 3;
-  omega_st.png      heat map of the twist density ω(s, t), like the paper's Fig. 10;
+  omega_st.png      heat map of the twist density ω(s, t), like the paper's Fig. 10; its axes span
+                    exactly the run's arclength grid s = 0 .. max L and its output times t_first .. t_last,
+                    and these extents are stored in the PNG as text chunks `s_min`, `s_max`, `t_min`,
+                    `t_max` (repr of the float: read back exactly, e.g. PIL's `Image.open(p).text`);
   omega_st.npz      the heat map's data: `s` (M,), `t` (T,), `omega` (T, M), plus `length` (T,) and
                     `nodes` (T,) per frame, so it can be replotted.
 
@@ -98,10 +101,10 @@ def _figure(w=7.0, h=5.0):
     return fig
 
 
-def _save(fig, path: Path, dpi: int) -> Path:
+def _save(fig, path: Path, dpi: int, metadata: dict | None = None) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=dpi, format="png")
+    fig.savefig(tmp, dpi=dpi, format="png", metadata=metadata)
     os.replace(tmp, path)
     return path
 
@@ -152,6 +155,8 @@ def plot_twist_writhe(d: dict, path: Path, dpi: int = 120) -> Path:
 
 
 def plot_omega_st(data: dict, path: Path, dpi: int = 120) -> Path:
+    """The ω(s, t) heat map; the axes show exactly s[0]..s[-1] and t[0]..t[-1] (the edge cells of the
+    nearest-sample shading are cut at those bounds), and the PNG records them (`omega_st_extents`)."""
     s, t, w = data["s"], data["t"], data["omega"]
     fig = _figure(7.0, 5.0)
     ax = fig.subplots()
@@ -174,7 +179,26 @@ def plot_omega_st(data: dict, path: Path, dpi: int = 120) -> Path:
     ax.set_xlabel("arclength s")
     ax.set_ylabel("t")
     ax.set_title("twist density ω(s, t)")
-    return _save(fig, path, dpi)
+    if len(s) >= 2 and s[-1] > s[0]:
+        ax.set_xlim(float(s[0]), float(s[-1]))
+    if len(t) >= 2 and t[-1] > t[0]:
+        ax.set_ylim(float(t[0]), float(t[-1]))
+    (s0, s1), (t0, t1) = ax.get_xlim(), ax.get_ylim()  # what the picture shows (a single frame: a band)
+    meta = {"Title": "twist density omega(s, t)",
+            "s_min": repr(float(s0)), "s_max": repr(float(s1)), "t_min": repr(float(t0)), "t_max": repr(float(t1))}
+    return _save(fig, path, dpi, metadata=meta)
+
+
+def omega_st_extents(path) -> dict[str, float]:
+    """The extents `plot_omega_st` stored in an omega_st.png: s_min, s_max, t_min, t_max."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        text = dict(getattr(im, "text", {}) or im.info)
+    try:
+        return {k: float(text[k]) for k in ("s_min", "s_max", "t_min", "t_max")}
+    except (KeyError, ValueError):
+        raise UserError(f"{path}: no s/t extents stored (not an omega_st.png of `taichirod plot`)") from None
 
 
 def save_omega_npz(data: dict, path: Path) -> Path:

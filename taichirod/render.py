@@ -27,6 +27,10 @@ at chosen times, the nearest frame to each (`--panel t1,t2,...` ->
 OUT/panel.png, each panel labelled "t = ..."), like the paper's Figs. 4, 5
 and 8. With none of these options a movie OUT/movie.mp4 is written.
 
+A tqdm progress bar on stderr (`--quiet` turns it off) follows reading the
+frames (every one is read: the camera and the colour range span the whole
+run) and rendering the movie frames or the panel's snapshots.
+
 Rendering is deterministic: no multisampling / FXAA / depth peeling, and one
 fixed theme (not pyvista's global theme), so the same frame rendered twice
 gives identical pixels (the tests check it).
@@ -435,18 +439,57 @@ def _arrays_for(field_name: str) -> list[str]:
     return [FIELDS[field_name][0]]
 
 
-def _load_all(run: Run, field_name: str) -> list[Frame]:
-    return list(run.frames(_arrays_for(field_name)))
+def _load_all(run: Run, field_name: str, progress: bool = False) -> list[Frame]:
+    """Every frame of the run with the field's array (the camera and colour range span them all)."""
+    return list(_progress(run.frames(_arrays_for(field_name)), progress, desc="read frames", total=len(run)))
+
+
+def movie_requirements() -> None:
+    """Raise UserError (one line) unless pyvista, imageio and imageio-ffmpeg can be imported.
+
+    Only looks the packages up (nothing is imported), so `taichirod run --render` can refuse before
+    it starts a run whose movie it could not make."""
+    import importlib.util
+
+    for mod, what in (("pyvista", "rendering needs pyvista"), ("imageio", "movies need imageio"),
+                      ("imageio_ffmpeg", "mp4 movies need imageio-ffmpeg")):
+        try:
+            found = sys.modules[mod] is not None if mod in sys.modules else importlib.util.find_spec(mod) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            raise UserError(f"--render: {what}: pip install 'taichirod[render]' (or run without --render)")
+
+
+def panel_time_range(run: Run) -> tuple[float, float]:
+    """Times --panel accepts: from half an output interval before the first frame to half one after
+    the last (the interval: run.output_interval of OUT/scene.toml, else the median frame spacing)."""
+    times = run.times
+    r = run.scene.get("run") if isinstance(run.scene.get("run"), dict) else {}
+    dt = r.get("output_interval")
+    if not _positive(dt):
+        dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.0
+    half = 0.5 * float(dt)
+    return float(times[0]) - half, float(times[-1]) + half
+
+
+def check_panel_times(run: Run, times) -> None:
+    lo, hi = panel_time_range(run)
+    tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+    bad = [t for t in times if not lo - tol <= float(t) <= hi + tol]
+    if bad:
+        raise UserError(f"--panel {bad[0]:g}: outside the run's time range; valid times are {lo:g}..{hi:g} "
+                        f"(frames at t = {run.times[0]:g}..{run.times[-1]:g})")
 
 
 def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path=None, radius=None,
-                 view="oblique", run: Run | None = None, frames=None) -> Path:
+                 view="oblique", run: Run | None = None, frames=None, progress: bool = True) -> Path:
     run = run or load_run(out)
     n = len(run)
     if not -n <= k < n:
         raise UserError(f"--frame {k}: the run has {n} frames (0..{n - 1}, or negative from the end)")
     k %= n
-    frames = frames if frames is not None else _load_all(run, field_name)
+    frames = frames if frames is not None else _load_all(run, field_name, progress)
     style = run_style(frames, field_name, run.scene, radius, view)
     r = RodRenderer(style, size)
     try:
@@ -459,13 +502,15 @@ def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path
 
 
 def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE, cols: int | None = None,
-                 path=None, radius=None, view="oblique", run: Run | None = None, frames=None) -> Path:
+                 path=None, radius=None, view="oblique", run: Run | None = None, frames=None,
+                 progress: bool = True) -> Path:
     run = run or load_run(out)
     times = list(times)
     if not times:
         raise UserError("--panel: give at least one time, e.g. --panel 0,1,2.5")
+    check_panel_times(run, times)
     idx = nearest_frames(run.times, times)
-    frames = frames if frames is not None else _load_all(run, field_name)
+    frames = frames if frames is not None else _load_all(run, field_name, progress)
     style = run_style(frames, field_name, run.scene, radius, view)
     n = len(idx)
     cols = cols or math.ceil(math.sqrt(n))
@@ -475,7 +520,7 @@ def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE,
     w, h = size
     r = RodRenderer(style, size, colorbar=False)
     try:
-        tiles = [r.render(frames[k]) for k in idx]
+        tiles = [r.render(frames[k]) for k in _progress(idx, progress and len(idx) > 1, desc="render panel")]
         strip = r.colorbar_strip(cols * w, max(70, h // 4))
     finally:
         r.close()
@@ -507,7 +552,7 @@ def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, f
         raise UserError("--fps must be positive")
     if ext == ".mp4" and (size[0] % 2 or size[1] % 2):
         raise UserError(f"--size {size[0]}x{size[1]}: an mp4 (yuv420p) needs an even width and height")
-    frames = frames if frames is not None else _load_all(run, field_name)
+    frames = frames if frames is not None else _load_all(run, field_name, progress)
     style = run_style(frames, field_name, run.scene, radius, view)
     chosen = list(range(0, len(frames), stride))
     try:
@@ -547,12 +592,13 @@ def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, f
     return path
 
 
-def _progress(items, enabled: bool, desc: str):
+def _progress(items, enabled: bool, desc: str, total: int | None = None):
+    """A tqdm bar on stderr (looked up at call time, so redirections apply), or the items as they are."""
     if not enabled:
         return items
     from tqdm import tqdm
 
-    return tqdm(items, desc=desc, unit="frame", file=sys.stderr, leave=False)
+    return tqdm(items, desc=desc, unit="frame", file=sys.stderr, leave=False, total=total)
 
 
 def _write_png(path: Path, img: np.ndarray) -> None:
@@ -595,6 +641,8 @@ def cmd_render(args) -> int:
     if movie is None and args.panel is None and args.frame is None:
         movie = ""  # default product: the movie
     panel_times = parse_times(args.panel) if args.panel is not None else None
+    if panel_times is not None:
+        check_panel_times(run, panel_times)
     # check the arguments before reading every frame
     if args.size:
         parse_size(args.size)
@@ -608,8 +656,10 @@ def cmd_render(args) -> int:
         raise UserError(f"--radius {args.radius}: expected a positive number")
     if args.cols is not None and args.cols < 1:
         raise UserError("--cols must be at least 1")
-    frames = _load_all(run, field_name)
-    common = dict(field_name=field_name, radius=args.radius, view=args.view, run=run, frames=frames)
+    progress = not args.quiet
+    frames = _load_all(run, field_name, progress)
+    common = dict(field_name=field_name, radius=args.radius, view=args.view, run=run, frames=frames,
+                  progress=progress)
     written = []
     if args.frame is not None:
         size = parse_size(args.size) if args.size else DEFAULT_SIZE
@@ -620,7 +670,7 @@ def cmd_render(args) -> int:
     if movie is not None:
         size = parse_size(args.size) if args.size else DEFAULT_SIZE
         written.append(render_movie(args.out, movie or None, size=size, fps=args.fps, stride=args.stride,
-                                    progress=not args.quiet, **common))
+                                    **common))
     for p in written:
         print(p)
     return 0
@@ -638,7 +688,8 @@ def register(subparsers) -> None:
     r.add_argument("--frame", type=int, default=None, metavar="K",
                    help="write frame K (negative: from the end) to OUT/frame_KKKKK.png")
     r.add_argument("--panel", default=None, metavar="T1,T2,...",
-                   help="write a grid of snapshots at these times (nearest frame) to OUT/panel.png")
+                   help="write a grid of snapshots at these times (nearest frame; within half an output "
+                        "interval of the run's time range) to OUT/panel.png")
     r.add_argument("--panel-out", default=None, metavar="FILE", help="panel image file (default OUT/panel.png)")
     r.add_argument("--cols", type=int, default=None, help="panel columns (default ceil(sqrt(number of times)))")
     r.add_argument("--field", default="twist", choices=list(FIELDS),
@@ -653,5 +704,5 @@ def register(subparsers) -> None:
     r.add_argument("--view", default="oblique", choices=list(VIEWS), help="camera direction (default oblique)")
     r.add_argument("--fps", type=float, default=20.0, help="movie frames per second (default 20)")
     r.add_argument("--stride", type=int, default=1, help="movie: use every N-th frame (default 1)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.set_defaults(func=cmd_render)

@@ -81,6 +81,47 @@ def test_omega_st_npz_extents(plotted):
     assert np.allclose(tw, diag["Tw"], atol=1e-3)
 
 
+def test_omega_st_png_has_the_runs_extents(plotted):
+    """omega_st.png: axes exactly s = 0..L and t = 0..t_end, recorded in the PNG's text chunks."""
+    from PIL import Image
+
+    from taichirod.plots import omega_st_extents
+
+    out, _ = plotted
+    with Image.open(out / "omega_st.png") as im:
+        text = im.text
+    ext = {k: float(text[k]) for k in ("s_min", "s_max", "t_min", "t_max")}
+    assert ext == omega_st_extents(out / "omega_st.png")
+    assert ext["s_min"] == 0.0 and ext["s_max"] == pytest.approx(L, rel=1e-6)
+    assert ext["t_min"] == 0.0 and ext["t_max"] == pytest.approx(T_END, abs=1e-9)
+    with np.load(out / "omega_st.npz") as z:  # the very grid the picture was drawn from
+        s, t = z["s"], z["t"]
+    assert (ext["s_min"], ext["s_max"], ext["t_min"], ext["t_max"]) == (s[0], s[-1], t[0], t[-1])
+
+
+def test_omega_st_axes_limits_are_the_extents(out, tmp_path, monkeypatch):
+    """The stored extents are the axes limits the figure used (read from the axes when saving)."""
+    from matplotlib.figure import Figure
+
+    from taichirod.plots import omega_st, omega_st_extents, plot_omega_st
+
+    data = omega_st(out)
+    used = []
+    orig = Figure.savefig
+
+    def spy(fig, *a, **kw):
+        ax = fig.axes[0]
+        used.append((*ax.get_xlim(), *ax.get_ylim()))
+        return orig(fig, *a, **kw)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    plot_omega_st(data, tmp_path / "w.png", dpi=40)
+    monkeypatch.undo()
+    ext = omega_st_extents(tmp_path / "w.png")
+    assert used == [(ext["s_min"], ext["s_max"], ext["t_min"], ext["t_max"])]
+    assert used[0] == (0.0, data["s"][-1], 0.0, data["t"][-1])
+
+
 def test_omega_st_growing_length_masks_beyond_each_frame(out, tmp_path):
     """A common absolute-s grid: a frame shorter than the longest gets NaN beyond its own length."""
     import meshio

@@ -6,6 +6,7 @@ One small run per module (zajac_unstable, 32 nodes, t_end = 3: 7 frames) feeds e
 from __future__ import annotations
 
 import shutil
+import sys
 import tomllib
 from pathlib import Path
 
@@ -17,10 +18,12 @@ iio = pytest.importorskip("imageio.v3")
 
 from taichirod.cli import main  # noqa: E402
 from taichirod.output import read_diagnostics  # noqa: E402
-from taichirod.render import (RodRenderer, contact_radius, load_run, nearest_frames, render_frame,  # noqa: E402
-                              run_style)
+from taichirod.output import read_pvd  # noqa: E402
+from taichirod.render import (RodRenderer, check_panel_times, contact_radius, load_run,  # noqa: E402
+                              nearest_frames, panel_time_range, render_frame, run_style)
 
 ROOT = Path(__file__).resolve().parents[1]
+SCENE = str(ROOT / "scenes" / "zajac_unstable.toml")
 N_FRAMES = 7  # t = 0, 0.5, ..., 3
 W, H = 320, 240
 
@@ -28,7 +31,7 @@ W, H = 320, 240
 @pytest.fixture(scope="module")
 def out(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("render") / "zu"
-    rc = main(["run", str(ROOT / "scenes" / "zajac_unstable.toml"), "--out", str(d), "--force", "--quiet",
+    rc = main(["run", SCENE, "--out", str(d), "--force", "--quiet",
                "--t-end", "3", "--set", "rod.nodes=32"])
     assert rc == 0
     return d
@@ -40,6 +43,21 @@ def _png(path: Path) -> np.ndarray:
     return img[..., :3]
 
 
+def _has_bar(err: str) -> bool:
+    """A tqdm progress bar: "...%|####| 3/7 [00:00<00:00, 12.3frame/s]"."""
+    return "%|" in err and "frame" in err
+
+
+def _mp4_frames(path: Path) -> int:
+    import imageio.v2 as iio2
+
+    reader = iio2.get_reader(path)
+    try:
+        return reader.count_frames()
+    finally:
+        reader.close()
+
+
 def _rod_region(img: np.ndarray) -> np.ndarray:
     """The part of a frame left of the colour bar (x < 0.8 W) and below the time label (y > 0.12 H)."""
     h, w = img.shape[:2]
@@ -49,7 +67,9 @@ def _rod_region(img: np.ndarray) -> np.ndarray:
 def test_frame_contains_the_rod(out, capsys):
     assert main(["render", str(out), "--frame", "-1", "--size", f"{W}x{H}"]) == 0
     path = out / f"frame_{N_FRAMES - 1:05d}.png"
-    assert str(path) in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert str(path) in printed.out
+    assert _has_bar(printed.err), printed.err  # reading every frame (camera, colour range) shows a bar
     img = _png(path)
     assert img.shape == (H, W, 3)
     rod = _rod_region(img)
@@ -154,6 +174,7 @@ def _render_frame(out, path):
 def test_movie_mp4_and_gif(out, tmp_path, capsys):
     mp4 = tmp_path / "m.mp4"
     assert main(["render", str(out), "--movie", str(mp4), "--size", f"{W}x{H}", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""  # --quiet: no progress bar
     import imageio.v2 as iio2
 
     reader = iio2.get_reader(mp4)
@@ -173,12 +194,53 @@ def test_movie_mp4_and_gif(out, tmp_path, capsys):
     # the default product is OUT/movie.mp4
     assert main(["render", str(out), "--size", "160x120", "--quiet"]) == 0
     assert (out / "movie.mp4").stat().st_size > 1000
-    capsys.readouterr()
+    assert capsys.readouterr().err == ""
+
+
+def test_movie_shows_a_progress_bar_unless_quiet(out, tmp_path, capsys):
+    gif = tmp_path / "p.gif"
+    assert main(["render", str(out), "--movie", str(gif), "--size", "96x64", "--stride", "3"]) == 0
+    err = capsys.readouterr().err
+    assert _has_bar(err), err
+    assert "read frames" in err and "render p.gif" in err  # both the reading and the rendering
+    assert f"/{N_FRAMES} " in err or f"{N_FRAMES}/{N_FRAMES}" in err  # the reading bar counts every frame
+    assert main(["render", str(out), "--movie", str(gif), "--size", "96x64", "--stride", "3", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_run_render_writes_the_movie(tmp_path, capsys):
+    """`run --render`: OUT/movie.mp4 with one movie frame per PVD frame, also after `--resume`."""
+    d = tmp_path / "rr"
+    assert main(["run", SCENE, "--out", str(d), "--quiet", "--t-end", "1", "--set", "rod.nodes=24",
+                 "--render"]) == 0
+    printed = capsys.readouterr()
+    assert str(d / "movie.mp4") in printed.out.splitlines()
+    assert printed.err == ""  # --quiet covers the render too
+    n = len(read_pvd(d / "zajac_unstable.pvd"))
+    assert n == 3  # t = 0, 0.5, 1
+    assert _mp4_frames(d / "movie.mp4") == n
+    assert main(["run", "--resume", str(d), "--t-end", "1.5", "--render", "--quiet"]) == 0
+    assert str(d / "movie.mp4") in capsys.readouterr().out.splitlines()
+    n = len(read_pvd(d / "zajac_unstable.pvd"))
+    assert n == 4
+    assert _mp4_frames(d / "movie.mp4") == n
+
+
+def test_run_render_without_pyvista_exits_2_before_running(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # `import pyvista` now fails, like a missing package
+    d = tmp_path / "nopv"
+    rc = main(["run", SCENE, "--out", str(d), "--quiet", "--t-end", "1", "--render"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("taichirod: error: --render: ") and "pyvista" in err and err.count("\n") == 1, err
+    assert not d.exists()  # refused before the run
 
 
 def test_panel_grid(out, capsys):
     assert main(["render", str(out), "--panel", "0,1,2.2,3", "--size", "200x160", "--field", "tension"]) == 0
-    assert str(out / "panel.png") in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert str(out / "panel.png") in printed.out
+    assert _has_bar(printed.err) and "render panel" in printed.err, printed.err
     img = _png(out / "panel.png")
     assert img.shape[1] == 2 * 200 and img.shape[0] >= 2 * 160  # 2x2 grid + a colour-bar strip below
     for r in range(2):
@@ -187,6 +249,25 @@ def test_panel_grid(out, capsys):
             assert 0.005 < np.any(tile != 255, axis=2).mean() < 0.5
     assert np.any(img[2 * 160:] != 255)  # the strip
     assert nearest_frames(np.array([0.0, 0.5, 1.0]), [0.74, 0.76, -3, 9]) == [1, 2, 0, 2]
+
+
+@pytest.mark.parametrize("times", ["0,4", "-0.3", "3.26,1", "1e9"])
+def test_panel_times_outside_the_run_exit_2(out, tmp_path, capsys, times):
+    target = tmp_path / "panel.png"
+    rc = main(["render", str(out), "--panel", times, "--panel-out", str(target)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    # frames every 0.5 from 0 to 3: accepted -0.25..3.25; refused before reading the frames (no bar)
+    assert err.startswith("taichirod: error: --panel ") and "-0.25..3.25" in err and err.count("\n") == 1, err
+    assert not target.exists()
+
+
+def test_panel_time_range_is_half_an_interval_beyond_the_frames(out):
+    run = load_run(out)
+    assert panel_time_range(run) == pytest.approx((-0.25, 3.25))
+    check_panel_times(run, [-0.25, 0, 1.7, 3.25])  # the ends are inside
+    run.scene = {}  # no scene.toml: the median frame spacing
+    assert panel_time_range(run) == pytest.approx((-0.25, 3.25))
 
 
 def test_pvd_reader_lists_the_diagnostics_times(out):
