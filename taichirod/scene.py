@@ -263,7 +263,7 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
             if not isinstance(table, dict):
                 raise SceneError(sec, f"expected a table [{sec}], got {table!r}")
         out = {}
-        for k, v in table.items():
+        for k in table:
             if k not in SCHEMA[sec]:
                 p = f"{sec}.{k}" if sec else k
                 raise SceneError(p, "unknown key" + _suggest(k, SCHEMA[sec]))
