@@ -94,3 +94,18 @@ def test_parallel_kernels_match_serial(raw, monkeypatch):
     a, b = serial.snapshot(), parallel.snapshot()
     for key in ("x", "v", "omega", "spin", "tension"):
         assert np.max(np.abs(a[key] - b[key])) <= 1e-13 * (1.0 + np.max(np.abs(a[key]))), key
+
+
+def test_kernels_compile_once_not_per_simulation():
+    # State lives in ndarrays, so a new Simulation (other N, other parameters)
+    # reuses the compiled kernels: the step kernel has exactly one compiled
+    # instance per (topology, contact) variant.
+    from taichirod import integrator as I
+
+    kernel = I.advance_serial._primal
+    tr.Simulation(tr.scene_from_dict({"rod": {"nodes": 16}})).step(2)
+    before = len(kernel.compiled_kernels)
+    for n, tw in ((40, 2.0), (23, 0.5)):
+        tr.Simulation(tr.scene_from_dict({"rod": {"nodes": n}, "twist": {"total": tw},
+                                          "material": {"gamma": 0.8}})).step(2)
+    assert len(kernel.compiled_kernels) == before
