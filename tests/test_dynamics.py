@@ -121,7 +121,7 @@ def test_torsional_pulse_travels_at_unit_speed():
     L, n = 10.0, 201
     sc = tr.scene_from_dict({"rod": {"topology": "open", "shape": "line", "length": L, "nodes": n,
                                      "perturbation": 0.0},
-                             "drag": {"eta1": 1.0, "eta2": 0.0}, "run": {"dt": 2e-3, "output_interval": 0.5}})
+                             "drag": {"eta1": 1.0, "eta2": 0.0}, "run": {"dt": 1.5e-3, "output_interval": 0.5}})
     sim = tr.Simulation(sc)
     h = sc.h
     s = h * np.arange(n)
