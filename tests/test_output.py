@@ -87,3 +87,17 @@ def test_misspelled_key_suggests_the_nearest_valid_key(tmp_path, capsys):
     assert main(["check", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert "rod.node" in err and "did you mean 'nodes'?" in err, err
+
+
+def test_arch_gpu_without_gpu_falls_back_with_one_line_warning(tmp_path):
+    probe = subprocess.run([sys.executable, "-c", "from taichirod.runtime import _has_gpu; print(_has_gpu())"],
+                           capture_output=True, text=True, timeout=120)
+    if probe.stdout.strip().endswith("True"):
+        pytest.skip("this machine has a GPU")
+    scene = tmp_path / "s.toml"
+    scene.write_text("[rod]\nnodes = 16\n[run]\nt_end = 0.5\n")
+    proc = subprocess.run([sys.executable, "-m", "taichirod", "run", str(scene), "--out", str(tmp_path / "o"),
+                           "--arch", "gpu", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "warning" in lines[0] and "CPU" in lines[0], proc.stderr
