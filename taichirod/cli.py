@@ -45,13 +45,13 @@ def _load(args) -> "object":
 
 
 def cmd_check(args) -> int:
-    from .runner import output_frames, preflight, scene_text
+    from .runner import output_frames, preflight
     from .simulation import resolve_dt
 
     scene = _load(args)
     preflight(scene)
     dt = resolve_dt(scene)
-    print(scene_text(scene), end="")
+    print(scene.to_toml(), end="")
     print(f"# resolved: h = {scene.h:.6g}, dt = {dt:.6g}, steps = {round(scene.run.t_end / dt)}, "
           f"frames = {output_frames(scene) + 1}")
     return 0

@@ -243,7 +243,6 @@ def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
         spin[b, i] += dt * ws[b, i, L.S_AM]
     for b in range(b0, b1):
         par[b, L.P_H] *= ti.exp(par[b, L.P_R] * dt)
-        par[b, L.P_T] += dt
     project_state(x, v, omega, wv, ws, par, b0, b1, n, closed)
 
 

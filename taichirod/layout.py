@@ -54,9 +54,8 @@ P_GINV = 2    # Γ⁻¹, bending stiffness
 P_OMEGA0 = 3  # intrinsic twist ω0
 P_ETA1 = 4    # drag η1
 P_ETA2 = 5    # twist damping η2
-P_T = 6       # time
-P_CRAD = 7    # contact radius a (0: no contact)
-P_CSTR = 8    # contact strength
-P_CEXCL = 9   # contact exclusion, in nodes along the rod
-P_CCUT = 10   # contact cutoff distance r_c (= hash cell size)
-NP = 11
+P_CRAD = 6    # contact radius a (0: no contact)
+P_CSTR = 7    # contact strength
+P_CEXCL = 8   # contact exclusion, in nodes along the rod
+P_CCUT = 9    # contact cutoff distance r_c (= hash cell size)
+NP = 10

@@ -37,7 +37,7 @@ import numpy as np
 from . import checkpoint as CK
 from .errors import BlowUpError, SceneError, UserError
 from .output import OutputWriter, read_diagnostics
-from .scene import AUTO, Scene, scene_from_dict, stable_dt_estimate
+from .scene import AUTO, Scene, scene_from_toml, stable_dt_estimate
 from .simulation import Simulation
 
 # Blow-up bounds checked at every output time.
@@ -132,40 +132,6 @@ def _scene_diff(a: dict, b: dict, prefix: str = "") -> str | None:
     return None
 
 
-def scene_text(scene: Scene) -> str:
-    """`scene.to_toml()` in a form `load_scene` reads back: for a closed rod
-    `Scene.to_toml()` also writes `rod.arc_angle`, which validation refuses
-    there, so that line is dropped."""
-    text = scene.to_toml()
-    if not scene.closed:
-        return text
-    out, section = [], ""
-    for line in text.splitlines(keepends=True):
-        s = line.strip()
-        if s.startswith("[") and s.endswith("]"):
-            section = s.strip("[]").strip()
-        elif section == "rod" and s.split("=", 1)[0].strip() == "arc_angle":
-            continue
-        out.append(line)
-    return "".join(out)
-
-
-def scene_from_text(text: str, name: str, source: str = "", overrides: dict | None = None) -> Scene:
-    """Validate a scene written by `scene_text` (or an older `to_toml()`, whose
-    closed-rod `rod.arc_angle` is ignored); TOML errors name `source`."""
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError("", f"{source or 'scene'}: invalid TOML: {exc}") from None
-    rod = raw.get("rod")
-    if isinstance(rod, dict) and rod.get("topology", "closed") == "closed":
-        rod.pop("arc_angle", None)
-    for dotted, value in (overrides or {}).items():
-        sec, key = dotted.split(".", 1)
-        raw.setdefault(sec, {})[key] = value
-    return scene_from_dict(raw, name=name, source=source)
-
-
 def load_resume_scene(out, t_end: float | None = None) -> Scene:
     """The scene of output folder `out` (its scene.toml) for `--resume`;
     `t_end` extends (or shortens, not below the checkpoint) run.t_end."""
@@ -180,7 +146,7 @@ def load_resume_scene(out, t_end: float | None = None) -> Scene:
         text = scene_file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError("", f"cannot read scene file {scene_file}: {exc}") from None
-    scene = scene_from_text(text, name=out.name, source=str(scene_file),
+    scene = scene_from_toml(text, name=out.name, source=str(scene_file),
                             overrides={"run.t_end": t_end} if t_end is not None else None)
     check_resume_scene(scene, ckpt, scene_file)
     return scene
@@ -188,7 +154,7 @@ def load_resume_scene(out, t_end: float | None = None) -> Scene:
 
 def check_resume_scene(scene: Scene, ckpt: CK.Checkpoint, where="the scene") -> None:
     try:
-        saved = scene_from_text(ckpt.scene_toml, name=scene.name, source="checkpoint")
+        saved = scene_from_toml(ckpt.scene_toml, name=scene.name, source="checkpoint")
     except SceneError as exc:
         raise UserError(f"--resume: the checkpoint's scene is unreadable: {exc}") from None
     a, b = scene.as_dict(), saved.as_dict()
@@ -228,14 +194,6 @@ def refuse_existing(out: Path, force: bool) -> None:
     if not looks_like_output(out):
         raise UserError(f"--force: {out} does not look like a taichirod output folder (no scene.toml, "
                         f"diagnostics.csv or .pvd): refusing to delete it")
-
-
-def prepare_out_dir(out: Path, force: bool) -> None:
-    """Refuse or (with `force`) empty `out`, then make sure it exists."""
-    out = Path(out)
-    refuse_existing(out, force)
-    out.mkdir(parents=True, exist_ok=True)
-    _clear(out)
 
 
 def _clear(out: Path) -> None:
@@ -403,7 +361,7 @@ def run_scene(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", forc
                 raise SceneError("", f"cannot set up the rod from these scene values "
                                      f"({type(exc).__name__}: {exc})") from None
             ck_path = CK.checkpoint_path(out)
-            scene_toml = scene_text(scene)
+            scene_toml = scene.to_toml()
 
             def save(reason, state=None, complete=False):
                 CK.save_checkpoint(ck_path, CK.Checkpoint(

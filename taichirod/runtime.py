@@ -50,7 +50,3 @@ def init_taichi(arch: str = "cpu") -> str:
         ti.init(arch=ti.gpu if use_gpu else ti.cpu, **kwargs)
     _STATE["arch"] = "gpu" if use_gpu else "cpu"
     return _STATE["arch"]
-
-
-def current_arch() -> str | None:
-    return _STATE["arch"]

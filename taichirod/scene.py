@@ -185,10 +185,14 @@ class Scene:
         r = self.contact.radius
         return 2.5 * self.h if r == AUTO else float(r)
 
+    def exclusion_nodes(self, h: float) -> int:
+        """Pairs at most this many nodes apart along the rod are skipped, for edge length h."""
+        return int(math.ceil(self.contact.exclusion * 2.0 * self.contact_radius / h - 1e-9))
+
     @property
     def contact_exclusion_nodes(self) -> int:
-        """Pairs at most this many nodes apart along the rod are skipped."""
-        return int(math.ceil(self.contact.exclusion * 2.0 * self.contact_radius / self.h - 1e-9))
+        """The exclusion at t = 0 (edge length `h`)."""
+        return self.exclusion_nodes(self.h)
 
     def as_dict(self) -> dict:
         out = {"name": self.name}
@@ -356,10 +360,15 @@ def load_scene(path, overrides: dict | None = None) -> Scene:
         raise SceneError("", f"scene file not found: {path}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError("", f"cannot read scene file {path}: {exc}") from None
+    return scene_from_toml(text, name=path.stem, source=str(path), overrides=overrides)
+
+
+def scene_from_toml(text: str, name: str = "scene", source: str = "", overrides: dict | None = None) -> Scene:
+    """Validate a scene given as TOML text (e.g. `Scene.to_toml()`); errors name `source`."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SceneError("", f"{path}: invalid TOML: {exc}") from None
+        raise SceneError("", f"{source or 'scene'}: invalid TOML: {exc}") from None
     if overrides:
         _apply_overrides(raw, overrides)
-    return scene_from_dict(raw, name=path.stem, source=str(path))
+    return scene_from_dict(raw, name=name, source=source)

@@ -221,7 +221,7 @@ class Simulation:
         p = self.par.to_numpy()
         p[:, L.P_H] *= 0.5
         for b, sc in enumerate(self.scenes):
-            p[b, L.P_CEXCL] = math.ceil(sc.contact.exclusion * 2.0 * sc.contact_radius / p[b, L.P_H] - 1e-9)
+            p[b, L.P_CEXCL] = sc.exclusion_nodes(p[b, L.P_H])
         self.h_grid = float(p[0, L.P_H])
         self.par.from_numpy(p)
         self.set_state(x=x, v=v, omega=omega, spin=spin, project=True)
@@ -258,32 +258,46 @@ class Simulation:
         """NumPy copies of one rod's state: x (N,3), v, omega (N,), spin
         (edges), tension (edges), curvature (vertices), t, h, min_distance
         and (with contact) contact_energy."""
+        return self.snapshots([rod])[0]
+
+    def snapshots(self, rods=None) -> list[dict]:
+        """`snapshot` of several rods (default all) from one evaluation and one
+        copy of the arrays."""
+        rods = range(self.B) if rods is None else rods
         self._evaluate()
-        ws = self.ws.to_numpy()[rod]
+        xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
+        ws, par = self.ws.to_numpy(), self.par.to_numpy()
         ne = self.n if self.closed else self.n - 1
-        x = self.x.to_numpy()[rod]
-        snap = {
-            "t": self.t,
-            "h": float(self.par.to_numpy()[rod, L.P_H]),
-            "x": x,
-            "v": self.v.to_numpy()[rod],
-            "omega": self.omega.to_numpy()[rod],
-            "spin": self.spin.to_numpy()[rod][:ne],
-            "tension": ws[:ne, L.S_TEN].copy(),
-            "curvature": D.curvature(x, self.closed),
-        }
-        if self.contact:
-            snap["contact_energy"] = float(np.sum(ws[:, L.S_DEN]))
-        snap["min_distance"] = self.min_distance(rod)
-        return snap
+        rows_by_excl = {}      # one min-distance launch per distinct exclusion, not per rod
+        out = []
+        for rod in rods:
+            snap = {
+                "t": self.t,
+                "h": float(par[rod, L.P_H]),
+                "x": xs[rod],
+                "v": vs[rod],
+                "omega": oms[rod],
+                "spin": sps[rod][:ne],
+                "tension": ws[rod, :ne, L.S_TEN].copy(),
+                "curvature": D.curvature(xs[rod], self.closed),
+                "min_distance": self._min_distance(rod, int(par[rod, L.P_CEXCL]), rows_by_excl),
+            }
+            if self.contact:
+                snap["contact_energy"] = float(np.sum(ws[rod, :, L.S_DEN]))
+            out.append(snap)
+        return out
 
     def min_distance(self, rod: int = 0) -> float:
         """Smallest distance between points more than the contact exclusion
         apart along the rod (inf when the rod is too short to have such a pair)."""
-        excl = int(self.par.to_numpy()[rod, L.P_CEXCL])
-        rows = np.zeros((self.B, self.n))
-        min_distance_rows(self.x, excl, rows, self.closed)
-        d = float(rows[rod].min())
+        return self._min_distance(rod, int(self.par.to_numpy()[rod, L.P_CEXCL]))
+
+    def _min_distance(self, rod: int, excl: int, cache: dict | None = None) -> float:
+        cache = {} if cache is None else cache
+        if excl not in cache:
+            cache[excl] = np.zeros((self.B, self.n))
+            min_distance_rows(self.x, excl, cache[excl], self.closed)
+        d = float(cache[excl][rod].min())
         return math.inf if d >= 1e299 else d      # no pair beyond the exclusion (a very short rod)
 
     def forces(self, rod: int = 0) -> np.ndarray:
@@ -357,5 +371,5 @@ class Ensemble(Simulation):
         return cls(scenes, arch=arch)
 
     def all_diagnostics(self) -> list[dict]:
-        """Diagnostics of every rod."""
-        return [self.diagnostics(rod=b) for b in range(self.B)]
+        """Diagnostics of every rod (one evaluation for the whole batch)."""
+        return [self.diagnostics(snap, rod=b) for b, snap in enumerate(self.snapshots())]
