@@ -100,7 +100,7 @@ def test_kernels_compile_once_not_per_simulation():
     # State lives in ndarrays, so a new Simulation (other N, other parameters)
     # reuses the compiled kernels: the step kernel has exactly one compiled
     # instance per (topology, contact) variant.
-    from taichirod import integrator as I
+    from taichirod.integrators import rk4 as I
 
     kernel = I.advance_serial._primal
     tr.Simulation(tr.scene_from_dict({"rod": {"nodes": 16}})).step(2)

@@ -14,7 +14,8 @@ import numpy as np
 import taichi as ti
 
 from . import diagnostics as D
-from . import integrator as I
+from .integrators import rk4 as RK4
+from .integrators import stage as STG
 from . import layout as L
 from .contact import cells_size, min_distance_rows
 from .initial import initial_centreline, initial_twist
@@ -151,7 +152,7 @@ class Simulation:
             self.spin.from_numpy(self._batched(spin, 1))
         if project:
             om = self.omega.to_numpy()
-            I.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
+            STG.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
             self.omega.from_numpy(om)
 
     # -- time stepping ------------------------------------------------------
@@ -185,12 +186,12 @@ class Simulation:
         if (self.arch == "gpu" and self.B < GPU_RODS_PER_THREAD) or self.n >= PARALLEL_NODES_CPU:
             for _ in range(n):
                 for s in range(4):
-                    I.stage_parallel(*args, self.cells, self.dt, s, self.closed, self.contact)
-                I.finish_parallel(*args, self.dt, self.closed)
+                    RK4.stage_parallel(*args, self.cells, self.dt, s, self.closed, self.contact)
+                RK4.finish_parallel(*args, self.dt, self.closed)
         elif self.B > 1 or self.arch == "gpu":
-            I.advance_rods(*args, self.cells, self.dt, n, self.closed, self.contact)
+            RK4.advance_rods(*args, self.cells, self.dt, n, self.closed, self.contact)
         else:
-            I.advance_serial(*args, self.cells, self.dt, n, self.closed, self.contact)
+            RK4.advance_serial(*args, self.cells, self.dt, n, self.closed, self.contact)
         self.nsteps += n
 
     def steps_until(self, t: float) -> int:
@@ -251,7 +252,7 @@ class Simulation:
 
     # -- output -------------------------------------------------------------
     def _evaluate(self):
-        I.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
+        STG.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
                    self.closed, self.contact)
 
     def snapshot(self, rod: int = 0) -> dict:

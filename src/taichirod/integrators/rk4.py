@@ -1,0 +1,90 @@
+"""Classical RK4 time stepping of the viscous Kirchhoff rod (paper section 5):
+the paper's method and the reference path, kept bit-for-bit.
+
+Each of the four stages evaluates the full right-hand side (`stage`). After
+the four stages the state is advanced, h ← h e^{r dt}, and positions (one
+Newton step) and velocities are projected back onto the constraint.
+
+Kernels come in two flavours: `advance_serial` runs n steps in one launch
+with every loop serial (fastest on CPUs for small and medium rods: a parallel
+loop costs ~0.1 ms to launch there); `stage_parallel` + `finish_parallel`
+make one step in five launches with parallel loops over (rod, node) (GPUs,
+very large rods).
+"""
+
+import taichi as ti
+
+from .. import layout as L
+from .stage import INT2, SCA2, SCA3, VEC2, VEC3, evaluate_stage, load_stage, project_state
+
+
+@ti.func
+def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), dt, s, b0, b1, closed: ti.template(), contact: ti.template()):
+    """Stage s (0..3) of classical RK4 for rods b0..b1−1:
+    k_s = f(y + c_s dt k_{s−1}), acc += w_s k_s."""
+    n = x.shape[1]
+    c = 0.0
+    w = 1.0 / 6.0
+    if s == 1 or s == 2:
+        c = 0.5
+        w = 2.0 / 6.0
+    elif s == 3:
+        c = 1.0
+    first = s == 0
+    load_stage(x, v, omega, spin, wv, ws, b0, b1, n, c * dt, first)
+    evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, contact)
+    for b, i in ti.ndrange((b0, b1), n):
+        keep = 0.0 if first else 1.0
+        wv[b, i, L.V_AX] = keep * wv[b, i, L.V_AX] + w * wv[b, i, L.V_KX]
+        wv[b, i, L.V_AV] = keep * wv[b, i, L.V_AV] + w * wv[b, i, L.V_KV]
+        ws[b, i, L.S_AW] = keep * ws[b, i, L.S_AW] + w * ws[b, i, L.S_KW]
+        ws[b, i, L.S_AM] = keep * ws[b, i, L.S_AM] + w * ws[b, i, L.S_KM]
+
+
+@ti.func
+def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), dt, b0, b1, closed: ti.template()):
+    n = x.shape[1]
+    for b, i in ti.ndrange((b0, b1), n):
+        x[b, i] += dt * wv[b, i, L.V_AX]
+        v[b, i] += dt * wv[b, i, L.V_AV]
+        omega[b, i] += dt * ws[b, i, L.S_AW]
+        spin[b, i] += dt * ws[b, i, L.S_AM]
+    for b in range(b0, b1):
+        par[b, L.P_H] *= ti.exp(par[b, L.P_R] * dt)
+    project_state(x, v, omega, wv, ws, par, b0, b1, n, closed)
+
+
+@ti.kernel
+def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                   dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
+    """n RK4 steps in one launch, every loop serial."""
+    ti.loop_config(serialize=True)
+    for _ in range(nsteps):
+        for s in range(4):
+            rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, contact)
+        rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
+
+
+@ti.kernel
+def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                 dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
+    """n RK4 steps in one launch, rods in parallel (one thread per rod, every
+    loop within a rod serial): ensembles on a multi-core CPU or a GPU."""
+    for b in range(x.shape[0]):
+        for _ in range(nsteps):
+            for s in range(4):
+                rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, b, b + 1, closed, contact)
+            rk4_finish(x, v, omega, spin, wv, ws, par, dt, b, b + 1, closed)
+
+
+@ti.kernel
+def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                   dt: ti.f64, s: ti.i32, closed: ti.template(), contact: ti.template()):
+    """One RK4 stage with parallel loops over (rod, node)."""
+    rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, contact)
+
+
+@ti.kernel
+def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, dt: ti.f64,
+                    closed: ti.template()):
+    rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
