@@ -5,8 +5,10 @@ One small run per module (zajac_unstable, 32 nodes, t_end = 3: 7 frames) feeds e
 
 from __future__ import annotations
 
+import re
 import shutil
 import sys
+import time
 import tomllib
 from pathlib import Path
 
@@ -19,8 +21,9 @@ iio = pytest.importorskip("imageio.v3")
 from taichirod.cli import main  # noqa: E402
 from taichirod.output import read_diagnostics  # noqa: E402
 from taichirod.output import read_pvd  # noqa: E402
-from taichirod.render import (RodRenderer, check_panel_times, contact_radius, load_run,  # noqa: E402
-                              nearest_frames, panel_time_range, render_frame, run_style)
+from taichirod.render import (Frame, RodRenderer, _progress, check_panel_times, closed_tube,  # noqa: E402
+                              contact_radius, load_run, nearest_frames, panel_time_range, render_frame,
+                              rod_tube, run_style)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = str(ROOT / "scenes" / "zajac_unstable.toml")
@@ -48,6 +51,15 @@ def _has_bar(err: str) -> bool:
     return "%|" in err and "frame" in err
 
 
+def _no_stray_bar(err: str) -> bool:
+    """No bar drawn at 0% (tqdm's "  0%|"), and every bar left in stderr ends at 100%.
+
+    A bar's states are separated by carriage returns on its line; the last state is what stays."""
+    if re.search(r"(?<![\d.])0%\|", err):
+        return False
+    return all("100%|" in line.split("\r")[-1] for line in err.split("\n") if "%|" in line)
+
+
 def _mp4_frames(path: Path) -> int:
     import imageio.v2 as iio2
 
@@ -69,7 +81,9 @@ def test_frame_contains_the_rod(out, capsys):
     path = out / f"frame_{N_FRAMES - 1:05d}.png"
     printed = capsys.readouterr()
     assert str(path) in printed.out
-    assert _has_bar(printed.err), printed.err  # reading every frame (camera, colour range) shows a bar
+    # reading 7 frames takes well under BAR_DELAY: no bar (measured: stderr empty); the old
+    # bar was left at "read frames:   0%|" in a captured stderr
+    assert _no_stray_bar(printed.err), printed.err
     img = _png(path)
     assert img.shape == (H, W, 3)
     rod = _rod_region(img)
@@ -79,7 +93,7 @@ def test_frame_contains_the_rod(out, capsys):
     # (measured 4.1% at 320x240); an empty frame (0) or a filled one fails
     assert 0.015 < frac < 0.12, frac
     colours = np.unique(rod[fg].reshape(-1, 3), axis=0)
-    # lit, smooth-shaded tube coloured by the field: many distinct colours (measured 1587);
+    # lit, smooth-shaded tube coloured by the field: many distinct colours (measured 1593);
     # a flat-coloured or unlit line would give a handful
     assert len(colours) >= 200, len(colours)
     # the rod's pixels are spread over the frame (a ring, not a dot): rows and columns covered
@@ -201,10 +215,30 @@ def test_movie_shows_a_progress_bar_unless_quiet(out, tmp_path, capsys):
     gif = tmp_path / "p.gif"
     assert main(["render", str(out), "--movie", str(gif), "--size", "96x64", "--stride", "3"]) == 0
     err = capsys.readouterr().err
-    assert _has_bar(err), err
-    assert "read frames" in err and "render p.gif" in err  # both the reading and the rendering
-    assert f"/{N_FRAMES} " in err or f"{N_FRAMES}/{N_FRAMES}" in err  # the reading bar counts every frame
-    assert main(["render", str(out), "--movie", str(gif), "--size", "96x64", "--stride", "3", "--quiet"]) == 0
+    assert _has_bar(err) and "render p.gif" in err, err
+    # one line: the movie's bar, left at 100% over its 3 frames (t = 0, 1.5, 3)
+    lines = err.rstrip("\n").split("\n")  # (not splitlines: that also splits at the bar's \r)
+    assert len(lines) == 1 and lines[0].split("\r")[-1].startswith("render p.gif: 100%|"), err
+    assert "| 3/3 [" in lines[0].split("\r")[-1], err
+    assert main(["render", str(out), "--movie", str(gif), "--size", "96x64", "--stride", "3", "--quiet",
+                 "--force"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_slow_work_gets_a_bar_that_ends_at_100(capsys):
+    """The delayed bar (reading frames, a panel's snapshots): none for quick work; for slow work it
+    appears after the delay, at a count above 0, and stays at 100%; one item gets no bar."""
+    def slow(n, dt):
+        for i in range(n):
+            time.sleep(dt)
+            yield i
+
+    assert list(_progress(range(5), True, "read frames", delay=0.5)) == list(range(5))
+    assert capsys.readouterr().err == ""
+    assert list(_progress(slow(6, 0.08), True, "read frames", total=6, delay=0.2)) == list(range(6))
+    err = capsys.readouterr().err
+    assert "read frames" in err and "6/6" in err and _no_stray_bar(err), err
+    assert list(_progress([7], True, "render panel", delay=0.0)) == [7]
     assert capsys.readouterr().err == ""
 
 
@@ -240,7 +274,7 @@ def test_panel_grid(out, capsys):
     assert main(["render", str(out), "--panel", "0,1,2.2,3", "--size", "200x160", "--field", "tension"]) == 0
     printed = capsys.readouterr()
     assert str(out / "panel.png") in printed.out
-    assert _has_bar(printed.err) and "render panel" in printed.err, printed.err
+    assert _no_stray_bar(printed.err), printed.err  # measured: stderr empty (was two bars at 0%)
     img = _png(out / "panel.png")
     assert img.shape[1] == 2 * 200 and img.shape[0] >= 2 * 160  # 2x2 grid + a colour-bar strip below
     for r in range(2):
@@ -254,7 +288,7 @@ def test_panel_grid(out, capsys):
 @pytest.mark.parametrize("times", ["0,4", "-0.3", "3.26,1", "1e9"])
 def test_panel_times_outside_the_run_exit_2(out, tmp_path, capsys, times):
     target = tmp_path / "panel.png"
-    rc = main(["render", str(out), "--panel", times, "--panel-out", str(target)])
+    rc = main(["render", str(out), "--panel", times, "--output", str(target)])
     err = capsys.readouterr().err
     assert rc == 2
     # frames every 0.5 from 0 to 3: accepted -0.25..3.25; refused before reading the frames (no bar)
@@ -308,3 +342,163 @@ def test_bad_out_folder_exits_2_with_one_line(out, tmp_path, capsys, case):
     assert rc == 2
     assert err.startswith("taichirod: error: ") and err.count("\n") == 1, err
     assert "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- the closed tube
+
+
+def _rolled(f: Frame, k: int) -> Frame:
+    """The same rod with its nodes renumbered: node 0 moves k places along the loop."""
+    return Frame(t=f.t, points=np.roll(f.points, k, axis=0), closed=f.closed,
+                 point_data={a: np.roll(v, k, axis=0) for a, v in f.point_data.items()})
+
+
+def _boundary_edges(tube) -> int:
+    return tube.extract_feature_edges(boundary_edges=True, feature_edges=False, manifold_edges=False,
+                                      non_manifold_edges=False).n_cells
+
+
+def test_closed_tube_is_welded_and_open_tube_capped(out):
+    run = load_run(out)
+    frames = list(run.frames())
+    style = run_style(frames, "tension", run.scene)
+    m = style.n_sides
+    for f in frames:
+        assert f.closed
+        tube = rod_tube(pv, f, style)
+        # one ring per node, no duplicated ring at node 0, and no boundary: the old tube-filter
+        # surface had 33 rings and 40 boundary edges (a slit at node 0)
+        assert tube.n_points == 32 * m and tube.n_cells == 32 * m
+        assert _boundary_edges(tube) == 0 and tube.is_manifold
+        # the field colours it: each ring carries its node's value
+        assert np.array_equal(tube.point_data["value"].reshape(32, m), np.repeat(f.scalar("tension")[:, None], m, 1))
+        # faces outwards (lighting): every cell normal points away from its ring's node
+        nrm = tube.compute_normals(cell_normals=True, point_normals=False, consistent_normals=False)
+        away = nrm.cell_centers().points - f.points[np.arange(tube.n_cells) // m]
+        assert np.all(np.einsum("ij,ij->i", nrm.cell_data["Normals"], away) > 0)
+    f = frames[3]
+    arc = Frame(t=f.t, points=f.points[:20], closed=False, point_data={a: v[:20] for a, v in f.point_data.items()})
+    tube = rod_tube(pv, arc, style)
+    caps = [c for c in tube.cell if c.n_points == m]
+    assert len(caps) == 2  # an open rod keeps its two end caps, centred on the end nodes
+    assert np.allclose(sorted(np.linalg.norm(np.mean(c.points, 0) - arc.points[[0, -1]], axis=1).min()
+                              for c in caps), 0, atol=1e-6)
+
+
+def test_closed_tube_joins_up_on_a_writhed_loop():
+    """A trefoil: the parallel-transported frame comes back rotated by 131°; undone along the loop,
+    ring n-1 meets ring 0 like any two neighbours (an unfixed closure would jump by ~0.36)."""
+    n, m, a = 200, 20, 0.2
+    s = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    x = np.stack([np.sin(s) + 2 * np.sin(2 * s), np.cos(s) - 2 * np.cos(2 * s), -np.sin(3 * s)], axis=1)
+    tube = closed_tube(pv, x, s, a, m)
+    assert _boundary_edges(tube) == 0 and tube.is_manifold
+    p = tube.points.reshape(n, m, 3)
+    t = np.roll(x, -1, 0) - np.roll(x, 1, 0)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    assert np.allclose(np.linalg.norm(p - x[:, None], axis=2), a, atol=1e-12)      # rings of radius a
+    assert np.abs(np.einsum("ijk,ik->ij", p - x[:, None], t)).max() < 1e-12        # normal to the tangent
+    step = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=2).max(axis=1)           # ring i -> i+1, vertex by vertex
+    assert step[-1] <= 1.01 * step[:-1].max(), (step[-1], step[:-1].max())       # measured 0.1906 vs 0.1907
+
+
+def test_closed_rod_has_no_seam_at_node_0(out):
+    """Renumbering the nodes (node 0 elsewhere on the loop) leaves the tube's pixels unchanged.
+
+    Compared inside the tube (2 px away from the background), where the old tube's slit at node 0
+    showed as a dark line: max difference 49-109 of 255 there; now at most 3."""
+    run = load_run(out)
+    frames = list(run.frames())
+    style = run_style(frames, "twist", run.scene, radius=0.12)  # thick: the join covers many pixels
+
+    def inside(img, r=2):
+        fg = np.any(img != 255, axis=2)
+        ok = fg.copy()
+        for dy in range(-r, r + 1):
+            for dx in range(-r, r + 1):
+                ok &= np.roll(np.roll(fg, dy, 0), dx, 1)
+        return ok
+
+    with RodRenderer(style, (W, H)) as r:
+        for k in (3, 6):
+            a = r.render(frames[k])
+            for shift in (5, 8):
+                b = r.render(_rolled(frames[k], shift))
+                both = inside(a) & inside(b)
+                assert both.sum() > 2000  # the tube's inside, not an empty comparison
+                diff = np.abs(a.astype(int) - b.astype(int)).max(axis=2)[both]
+                assert diff.max() <= 8, (k, shift, diff.max())
+
+
+# --------------------------------------------------------------------------- --output, --force
+
+
+def _tmp_files(folder: Path) -> list:
+    return [p.name for p in folder.iterdir() if ".tmp" in p.name]
+
+
+def test_output_file_and_no_overwrite_without_force(out, tmp_path, capsys):
+    f = tmp_path / "pics" / "last.png"
+    args = ["render", str(out), "--frame", "-1", "--size", f"{W}x{H}", "--output", str(f)]
+    assert main(args) == 0
+    assert capsys.readouterr().out.splitlines() == [str(f)]
+    last = _png(f)
+    assert last.shape == (H, W, 3)
+    render_frame(out, -1, size=(W, H), path=tmp_path / "ref.png")
+    assert np.array_equal(last, _png(tmp_path / "ref.png"))  # the same picture as the default name gets
+    before = f.read_bytes()
+    # again: refused with one line, exit code 2, the file untouched
+    args0 = ["render", str(out), "--frame", "0", "--size", f"{W}x{H}", "--output", str(f)]
+    assert main(args0) == 2
+    err = capsys.readouterr().err
+    assert err == f"taichirod: error: output file {f} exists: pass --force to overwrite it\n", err
+    assert f.read_bytes() == before
+    # --force replaces it (frame 0 now), through a temporary name: nothing else left in the folder
+    assert main(args0 + ["--force", "--quiet"]) == 0
+    assert not np.array_equal(_png(f), last)
+    assert sorted(p.name for p in f.parent.iterdir()) == ["last.png"]
+    # a panel goes to --output too, and is refused the same way
+    panel = tmp_path / "fig4.png"
+    pargs = ["render", str(out), "--panel", "0,3", "--size", "160x120", "--output", str(panel)]
+    assert main(pargs) == 0
+    assert _png(panel).shape[1] == 2 * 160
+    before = panel.read_bytes()
+    assert main(pargs) == 2
+    assert "fig4.png exists: pass --force" in capsys.readouterr().err
+    assert panel.read_bytes() == before
+    assert _tmp_files(tmp_path) == []
+
+
+def test_default_outputs_are_not_overwritten_either(out, tmp_path, capsys):
+    d = tmp_path / "copy"
+    shutil.copytree(out, d)
+    for p in list(d.glob("*.png")) + list(d.glob("*.mp4")):
+        p.unlink()
+    for args, name in ((["--frame", "2", "--size", "96x64"], "frame_00002.png"),
+                       (["--panel", "0,1", "--size", "96x64"], "panel.png"),
+                       (["--size", "96x64"], "movie.mp4"),
+                       (["--movie", str(d / "m.gif"), "--size", "96x64"], "m.gif")):
+        assert main(["render", str(d), "--quiet", *args]) == 0
+        before = (d / name).read_bytes()
+        assert main(["render", str(d), "--quiet", *args]) == 2, args
+        err = capsys.readouterr().err
+        assert err.endswith(f"taichirod: error: output file {d / name} exists: pass --force to overwrite it\n"), err
+        assert err.count("\n") == 1 and (d / name).read_bytes() == before
+        assert main(["render", str(d), "--quiet", "--force", *args]) == 0
+    assert _tmp_files(d) == []
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--frame", "0", "--output", "x.jpg"], "--output x.jpg: the file must end in .png"),
+    (["--frame", "0", "--panel", "0,1", "--output", "x.png"], "--output names one image"),
+    (["--output", "x.png"], "a movie's file goes after --movie"),
+    (["--movie", "m.gif", "--output", "x.png"], "a movie's file goes after --movie"),
+    (["--frame", "9", "--output", "x.png"], "--frame 9: the run has 7 frames"),
+    (["--panel", "0,1", "--output", "a.png", "--panel-out", "b.png"], "--output or --panel-out, not both"),
+])
+def test_bad_output_arguments_exit_2(out, tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(["render", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("taichirod: error: ") and message in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []  # refused before anything is read or written

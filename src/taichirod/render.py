@@ -20,16 +20,25 @@ does not flicker:
     `enabled = true` ("auto" = 2.5 edge lengths at t = 0, as the scene
     resolves it), else 1% of the diagonal of the bounding box of all frames.
 
+A closed rod's tube is one welded ring of rings (`closed_tube`): no seam at
+node 0, where the rod closes. An open rod's tube is capped at both ends.
+
 Outputs (defaults inside OUT): a movie (`--movie [FILE.mp4|FILE.gif]`, mp4
 through imageio-ffmpeg/libx264, gif through imageio's pillow plugin), a
 single frame (`--frame K` -> OUT/frame_KKKKK.png) and a panel of snapshots
 at chosen times, the nearest frame to each (`--panel t1,t2,...` ->
 OUT/panel.png, each panel labelled "t = ..."), like the paper's Figs. 4, 5
 and 8. With none of these options a movie OUT/movie.mp4 is written.
+`--output FILE.png` names the frame's or the panel's file. An existing
+output file is refused (exit code 2, nothing written) unless `--force`, as
+`taichirod run` refuses an existing output folder; files are written under
+a temporary name and renamed, so a reader never sees half a file.
 
-A tqdm progress bar on stderr (`--quiet` turns it off) follows reading the
-frames (every one is read: the camera and the colour range span the whole
-run) and rendering the movie frames or the panel's snapshots.
+Progress bars on stderr (`--quiet` turns them off) end at 100% and stay. The
+movie's bar is shown from its start; reading the frames (every one is read:
+the camera and the colour range span the whole run) and a panel's snapshots
+get a bar only once they have taken BAR_DELAY seconds, so a single frame or
+a panel of a short run prints none.
 
 Rendering is deterministic: no multisampling / FXAA / depth peeling, and one
 fixed theme (not pyvista's global theme), so the same frame rendered twice
@@ -42,6 +51,7 @@ folder with meshio only.
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
@@ -73,6 +83,7 @@ BACKGROUND = "white"
 FOREGROUND = "black"
 VIEW_ANGLE = 30.0  # degrees (VTK's default)
 SIGNED_FRACTION = 0.02  # a signed field gets a symmetric diverging map when both signs reach 2% of the peak
+BAR_DELAY = 1.0  # s: quick work (reading a short run, a panel's few snapshots) shows no progress bar
 
 
 # --------------------------------------------------------------------------- reading
@@ -304,13 +315,81 @@ def _theme(pv):
 
 
 def rod_tube(pv, frame: Frame, style: Style):
-    n = len(frame.points)
-    ids = list(range(n)) + ([0] if frame.closed else [])
-    line = pv.PolyData(frame.points.copy(), lines=np.array([len(ids)] + ids))
-    line.point_data["value"] = frame.scalar(style.field)
-    tube = line.tube(radius=style.radius, n_sides=style.n_sides, capping=not frame.closed, scalars=None)
+    """The tube surface drawn for a frame, with point data "value" (the field) active.
+
+    An open rod: pyvista's tube filter, capped at both ends. A closed rod: `closed_tube`, a periodic
+    surface with no boundary (the filter would treat node 0 as two open ends: a seam there)."""
+    values = frame.scalar(style.field)
+    if frame.closed:
+        tube = closed_tube(pv, frame.points, values, style.radius, style.n_sides)
+    else:
+        n = len(frame.points)
+        line = pv.PolyData(frame.points.copy(), lines=np.array([n] + list(range(n))))
+        line.point_data["value"] = values
+        tube = line.tube(radius=style.radius, n_sides=style.n_sides, capping=True, scalars=None)
     tube.set_active_scalars("value")
     return tube
+
+
+def closed_tube(pv, x: np.ndarray, values: np.ndarray, radius: float, n_sides: int):
+    """A tube around a closed centreline x (n, 3), welded into one ring of rings.
+
+    Ring i has `n_sides` vertices in the plane normal to the tangent at node i, placed by a frame
+    parallel-transported around the loop; the transport's holonomy (the angle by which the frame comes
+    back rotated to node 0) is undone evenly along the arclength, so the frame is periodic and ring n-1
+    joins ring 0 vertex for vertex. Quads join ring i to ring i+1 (mod n), facing outwards."""
+    x = np.asarray(x, dtype=float)
+    n, m = len(x), int(n_sides)
+    t = np.roll(x, -1, axis=0) - np.roll(x, 1, axis=0)        # central differences: node tangents
+    t = _unit_rows(t, np.roll(x, -1, axis=0) - x)
+    # minimal rotations taking t_i to t_(i+1) (Rodrigues); for opposite tangents (a cusp) the
+    # identity, since a vector normal to t_i is then normal to t_(i+1) too
+    a, b = t, np.roll(t, -1, axis=0)
+    v, c = np.cross(a, b), np.einsum("ij,ij->i", a, b)
+    k = np.zeros((n, 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    k -= k.transpose(0, 2, 1)
+    ok = 1.0 + c > 1e-12
+    rot = np.where(ok[:, None, None], c[:, None, None] * np.eye(3) + k
+                   + v[:, :, None] * v[:, None, :] / np.where(ok, 1.0 + c, 1.0)[:, None, None], np.eye(3))
+    d = np.empty((n + 1, 3))
+    d[0] = _normal_to(t[0])
+    for i in range(n):                                         # sequential: each step rotates the last
+        d[i + 1] = rot[i] @ d[i]
+    tn = np.vstack([t, t[:1]])
+    d -= tn * np.einsum("ij,ij->i", d, tn)[:, None]           # re-orthogonalise (rounding only)
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    holonomy = math.atan2(float(t[0] @ np.cross(d[0], d[n])), float(d[0] @ d[n]))
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(np.vstack([x, x[:1]]), axis=0), axis=1))])
+    beta = -holonomy * s[:n] / s[n] if s[n] > 0 else np.zeros(n)
+    d1 = d[:n] * np.cos(beta)[:, None] + np.cross(t, d[:n]) * np.sin(beta)[:, None]
+    d2 = np.cross(t, d1)
+    theta = 2.0 * np.pi * np.arange(m) / m
+    pts = (x[:, None, :] + radius * (np.cos(theta)[None, :, None] * d1[:, None, :]
+                                     + np.sin(theta)[None, :, None] * d2[:, None, :])).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    i1, j1 = (i + 1) % n, (j + 1) % m
+    # (i, j) -> (i, j+1) -> (i+1, j+1) -> (i+1, j): counter-clockwise seen from outside
+    quads = np.stack([i * m + j, i * m + j1, i1 * m + j1, i1 * m + j], axis=-1).reshape(-1, 4)
+    faces = np.hstack([np.full((len(quads), 1), 4), quads]).ravel()
+    tube = pv.PolyData(pts, faces=faces)
+    tube.point_data["value"] = np.repeat(np.asarray(values, dtype=float).reshape(-1), m)
+    return tube
+
+
+def _unit_rows(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Rows of v normalised; a zero row takes the fallback's direction (else the x axis)."""
+    v = np.where((np.linalg.norm(v, axis=1) > 0)[:, None], v, fallback)
+    v = np.where((np.linalg.norm(v, axis=1) > 0)[:, None], v, np.array([1.0, 0.0, 0.0]))
+    return v / np.linalg.norm(v, axis=1)[:, None]
+
+
+def _normal_to(t: np.ndarray) -> np.ndarray:
+    """A unit vector normal to the unit vector t (from the axis least aligned with it)."""
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(t)))] = 1.0
+    u = e - t * float(e @ t)
+    return u / np.linalg.norm(u)
 
 
 class RodRenderer:
@@ -482,13 +561,27 @@ def check_panel_times(run: Run, times) -> None:
                         f"(frames at t = {run.times[0]:g}..{run.times[-1]:g})")
 
 
-def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path=None, radius=None,
-                 view="oblique", run: Run | None = None, frames=None, progress: bool = True) -> Path:
-    run = run or load_run(out)
+def frame_index(run: Run, k: int) -> int:
+    """--frame K as an index 0..n-1 (negative K counts from the end)."""
     n = len(run)
     if not -n <= k < n:
         raise UserError(f"--frame {k}: the run has {n} frames (0..{n - 1}, or negative from the end)")
-    k %= n
+    return k % n
+
+
+def refuse_existing_file(path: Path, force: bool) -> None:
+    """Raise (changing nothing) if an output file is already there, unless `force` lets it be replaced."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"output file {path} exists and is a folder")
+    if os.path.lexists(path) and not force:
+        raise UserError(f"output file {path} exists: pass --force to overwrite it")
+
+
+def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path=None, radius=None,
+                 view="oblique", run: Run | None = None, frames=None, progress: bool = True) -> Path:
+    run = run or load_run(out)
+    k = frame_index(run, k)
     frames = frames if frames is not None else _load_all(run, field_name, progress)
     style = run_style(frames, field_name, run.scene, radius, view)
     r = RodRenderer(style, size)
@@ -520,7 +613,7 @@ def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE,
     w, h = size
     r = RodRenderer(style, size, colorbar=False)
     try:
-        tiles = [r.render(frames[k]) for k in _progress(idx, progress and len(idx) > 1, desc="render panel")]
+        tiles = [r.render(frames[k]) for k in _progress(idx, progress, desc="render panel")]
         strip = r.colorbar_strip(cols * w, max(70, h // 4))
     finally:
         r.close()
@@ -580,7 +673,7 @@ def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, f
             def write(img):  # quantised per frame to 8-bit palette: a GIF frame holds 1 byte/pixel in memory
                 writer.write(img, is_batch=False, duration=duration, loop=0, bits=8)
         try:
-            for k in _progress(chosen, progress, desc=f"render {path.name}"):
+            for k in _progress(chosen, progress, desc=f"render {path.name}", delay=0.0):
                 write(r.render(frames[k]))
         finally:
             writer.close()
@@ -592,13 +685,19 @@ def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, f
     return path
 
 
-def _progress(items, enabled: bool, desc: str, total: int | None = None):
-    """A tqdm bar on stderr (looked up at call time, so redirections apply), or the items as they are."""
-    if not enabled:
+def _progress(items, enabled: bool, desc: str, total: int | None = None, delay: float = BAR_DELAY):
+    """A tqdm bar on stderr (looked up at call time, so redirections apply), or the items as they are.
+
+    None for fewer than two items. The bar is left at 100% when done (leave=False only blanks it out,
+    and a log file keeps every state drawn: just "0%" for work quicker than tqdm's refresh interval).
+    With delay > 0 it is first drawn after that many seconds, at a count above 0, and quicker work
+    prints nothing."""
+    n = len(items) if total is None else total
+    if not enabled or n < 2:
         return items
     from tqdm import tqdm
 
-    return tqdm(items, desc=desc, unit="frame", file=sys.stderr, leave=False, total=total)
+    return tqdm(items, desc=desc, unit="frame", file=sys.stderr, leave=True, total=n, delay=delay)
 
 
 def _write_png(path: Path, img: np.ndarray) -> None:
@@ -656,24 +755,62 @@ def cmd_render(args) -> int:
         raise UserError(f"--radius {args.radius}: expected a positive number")
     if args.cols is not None and args.cols < 1:
         raise UserError("--cols must be at least 1")
+    frame_path, panel_path, movie_path = _output_paths(run, args, movie)
+    for p in (frame_path, panel_path, movie_path):
+        if p is not None:
+            refuse_existing_file(p, args.force)  # before any frame is read or file written
     progress = not args.quiet
     frames = _load_all(run, field_name, progress)
     common = dict(field_name=field_name, radius=args.radius, view=args.view, run=run, frames=frames,
                   progress=progress)
     written = []
-    if args.frame is not None:
+    if frame_path is not None:
         size = parse_size(args.size) if args.size else DEFAULT_SIZE
-        written.append(render_frame(args.out, args.frame, size=size, **common))
-    if panel_times is not None:
+        written.append(render_frame(args.out, args.frame, size=size, path=frame_path, **common))
+    if panel_path is not None:
         size = parse_size(args.size) if args.size else DEFAULT_PANEL_SIZE
-        written.append(render_panel(args.out, panel_times, size=size, cols=args.cols, path=args.panel_out, **common))
-    if movie is not None:
+        written.append(render_panel(args.out, panel_times, size=size, cols=args.cols, path=panel_path, **common))
+    if movie_path is not None:
         size = parse_size(args.size) if args.size else DEFAULT_SIZE
-        written.append(render_movie(args.out, movie or None, size=size, fps=args.fps, stride=args.stride,
+        written.append(render_movie(args.out, movie_path, size=size, fps=args.fps, stride=args.stride,
                                     **common))
     for p in written:
         print(p)
     return 0
+
+
+def _output_paths(run: Run, args, movie) -> tuple:
+    """The files `render` will write: (frame, panel, movie), None where not asked for.
+
+    --output names the one image asked for (--frame or --panel); a movie's file goes after --movie.
+    --panel-out (older spelling, hidden) still names the panel's file."""
+    frame_path = panel_path = movie_path = None
+    images = [opt for opt, given in (("--frame", args.frame is not None), ("--panel", args.panel is not None))
+              if given]
+    output = args.output
+    if output is not None:
+        if not images:
+            raise UserError("--output names the image of --frame or --panel; a movie's file goes after "
+                            "--movie (e.g. --movie FILE.mp4)")
+        if len(images) > 1:
+            raise UserError("--output names one image: give it with --frame or --panel, not both")
+        if Path(output).suffix.lower() != ".png":
+            raise UserError(f"--output {output}: the file must end in .png")
+        if args.panel_out is not None and images == ["--panel"]:
+            raise UserError("give the panel's file once: --output or --panel-out, not both")
+    if args.panel_out is not None and Path(args.panel_out).suffix.lower() != ".png":
+        raise UserError(f"--panel-out {args.panel_out}: the file must end in .png")
+    if args.frame is not None:
+        k = frame_index(run, args.frame)
+        frame_path = Path(output) if output is not None else run.out / f"frame_{k:05d}.png"
+    if args.panel is not None:
+        panel = output if output is not None and args.frame is None else args.panel_out
+        panel_path = Path(panel) if panel is not None else run.out / "panel.png"
+    if movie is not None:
+        movie_path = Path(movie) if movie else run.out / "movie.mp4"
+    if frame_path is not None and panel_path is not None and os.path.abspath(frame_path) == os.path.abspath(panel_path):
+        raise UserError(f"--frame and --panel would both write {panel_path}")
+    return frame_path, panel_path, movie_path
 
 
 def register(subparsers) -> None:
@@ -681,16 +818,19 @@ def register(subparsers) -> None:
         "render", help="render a run's frames with pyvista (offscreen): movie, single frame, panel of snapshots",
         description="Render an output folder offscreen with pyvista. The rod is a tube coloured by one field, "
                     "with a colour range and a camera fixed over the whole run. With none of --movie/--frame/"
-                    "--panel, writes OUT/movie.mp4.")
+                    "--panel, writes OUT/movie.mp4. An existing output file is refused unless --force.")
     r.add_argument("out", metavar="OUT", help="output folder of `taichirod run`")
     r.add_argument("--movie", nargs="?", const="", default=None, metavar="FILE",
                    help="write a movie, FILE.mp4 or FILE.gif (default OUT/movie.mp4)")
     r.add_argument("--frame", type=int, default=None, metavar="K",
-                   help="write frame K (negative: from the end) to OUT/frame_KKKKK.png")
+                   help="write frame K (negative: from the end) to OUT/frame_KKKKK.png (or --output)")
     r.add_argument("--panel", default=None, metavar="T1,T2,...",
                    help="write a grid of snapshots at these times (nearest frame; within half an output "
-                        "interval of the run's time range) to OUT/panel.png")
-    r.add_argument("--panel-out", default=None, metavar="FILE", help="panel image file (default OUT/panel.png)")
+                        "interval of the run's time range) to OUT/panel.png (or --output)")
+    r.add_argument("--output", default=None, metavar="FILE.png",
+                   help="the image file of --frame or --panel (default inside OUT, see above)")
+    r.add_argument("--panel-out", default=None, help=argparse.SUPPRESS)  # older spelling of --output for a panel
+    r.add_argument("--force", action="store_true", help="overwrite existing output files (default: refuse them)")
     r.add_argument("--cols", type=int, default=None, help="panel columns (default ceil(sqrt(number of times)))")
     r.add_argument("--field", default="twist", choices=list(FIELDS),
                    help="colour by: twist (twist_density ω), tension, curvature, speed (|velocity|); default twist")
