@@ -191,15 +191,19 @@ def _cross(base: dict, draw):
     """A rule between keys broken (values each valid on its own)."""
     closed = base["rod"]["topology"] == "closed"
     h = (base["rod"].get("length", 2 * math.pi)) / (16 if closed else 15)
-    est = stable_dt_estimate(scene_from_dict(base))
+    est = stable_dt_estimate(scene_from_dict({**base, "run": {**base["run"], "integrator": "rk4"}}))
     cases = [
         (("set", "run", "output_interval", draw(st.floats(1.01, 1e6))), "run.output_interval"),
         (("set", "rod", "perturbation_center", draw(st.floats(7.0, 1e6))), "rod.perturbation_center"),
-        (("set", "run", "dt", est * draw(st.floats(4.01, 1e6))), "run.dt"),
+        # RK4: a hand-set step far above the bending limit (the implicit integrator has none without contact)
+        (("table", "run", None, {**base["run"], "integrator": "rk4", "dt": est * draw(st.floats(4.01, 1e6))}),
+         "run.dt"),
         (("set", "rod", "shape", "line" if closed else "circle"), "rod.shape"),
     ]
     if closed:
         cases.append((("set", "rod", "arc_angle", draw(st.floats(0.1, 6.0))), "rod.arc_angle"))
+        # the implicit integrator's cyclic solve needs 5 nodes on a closed rod
+        cases.append((("set", "rod", "nodes", 4), "rod.nodes"))
     if "contact" in SCHEMA:
         if closed:   # 16 nodes: the default contact exclusion (8 nodes) leaves no pair
             cases.append((("set", "contact", "enabled", True), "rod.nodes"))

@@ -12,7 +12,10 @@ import taichirod as tr
 
 
 def ring(**over):
-    raw = {"rod": {"nodes": 32, "perturbation": 1e-3}, "twist": {"total": 1.0}, "run": {"t_end": 10.0}}
+    """A closed ring; RK4 (the paper's scheme, the reference: tests/test_implicit.py checks the
+    implicit integrator against the same laws)."""
+    raw = {"rod": {"nodes": 32, "perturbation": 1e-3}, "twist": {"total": 1.0},
+           "run": {"t_end": 10.0, "integrator": "rk4"}}
     for dotted, v in over.items():
         sec, key = dotted.split("__")
         raw.setdefault(sec, {})[key] = v

@@ -20,25 +20,32 @@ def out_of_plane(x):
     return np.linalg.svd(c, compute_uv=False)[-1] / math.sqrt(len(x))
 
 
-def test_ensemble_rods_equal_separate_simulations_bitwise():
-    base = tr.scene_from_dict({"rod": {"nodes": 24, "perturbation": 1e-2}, "twist": {"total": 1.5}})
+@pytest.mark.parametrize("integrator", ["rk4", "implicit"])
+def test_ensemble_rods_equal_separate_simulations_bitwise(integrator):
+    # RK4: the batch shares the smallest step; implicit: every rod adapts its own
+    # step, in the same launch, exactly as it would alone
+    base = tr.scene_from_dict({"rod": {"nodes": 24, "perturbation": 1e-2}, "twist": {"total": 1.5},
+                               "run": {"integrator": integrator}})
     ens = tr.Ensemble.sweep(base, "twist.total", [1.0, 1.5, 2.0, 2.5])
-    ens.step(300)
+    advance = (lambda s: s.step(300)) if integrator == "rk4" else (lambda s: s.advance_to(3.0))
+    advance(ens)
     for b, sc in enumerate(ens.scenes):
         sim = tr.Simulation(sc)
-        assert sim.dt == ens.dt
-        sim.step(300)
+        if integrator == "rk4":
+            assert sim.dt == ens.dt
+        advance(sim)
         assert np.array_equal(sim.snapshot()["x"], ens.snapshot(b)["x"])
         assert np.array_equal(sim.snapshot()["omega"], ens.snapshot(b)["omega"])
         assert ens.diagnostics(rod=b)["Tw"] == sim.diagnostics()["Tw"]
     assert len({d["Tw"] for d in ens.all_diagnostics()}) == 4
 
 
-def _threshold(n, tws, t_end=30.0, t_fit=10.0):
+def _threshold(n, tws, integrator, t_end=30.0, t_fit=10.0):
     """Tw where the growth rate of log(out-of-plane amplitude) crosses zero."""
     base = tr.scene_from_dict({"rod": {"nodes": n, "perturbation": 1e-6, "perturbation_shape": "mode",
                                        "perturbation_mode": 2},
-                               "twist": {"total": 1.5}, "run": {"t_end": t_end, "output_interval": 1.0}})
+                               "twist": {"total": 1.5},
+                               "run": {"t_end": t_end, "output_interval": 1.0, "integrator": integrator}})
     ens = tr.Ensemble.sweep(base, "twist.total", tws)
     ts, amps = [], []
     for k in range(int(t_end) + 1):
@@ -53,12 +60,15 @@ def _threshold(n, tws, t_end=30.0, t_fit=10.0):
     return tws[j] - rates[j] * (tws[j + 1] - tws[j]) / (rates[j + 1] - rates[j])
 
 
-def test_zajac_threshold_converges_to_sqrt3_at_second_order():
+@pytest.mark.parametrize("integrator", ["rk4", "implicit"])
+def test_zajac_threshold_converges_to_sqrt3_at_second_order(integrator):
     # Γ = 1: Tw_c(N=48) and Tw_c(N=96) from sweeps; their distances to √3 shrink
     # 4× (order 2 ± 0.4) and the Richardson value (4·Tw_c(96) − Tw_c(48))/3
-    # equals √3 to 2e-3 (measured: 1.75594, 1.73806 → 1.73210; √3 = 1.73205).
-    t48 = _threshold(48, [1.72, 1.74, 1.76, 1.78])
-    t96 = _threshold(96, [1.72, 1.74, 1.76, 1.78])
+    # equals √3 to 2e-3 (measured, RK4: 1.75594, 1.73806 → 1.73210; implicit,
+    # adaptive steps: see the README; √3 = 1.73205).
+    t48 = _threshold(48, [1.72, 1.74, 1.76, 1.78], integrator)
+    t96 = _threshold(96, [1.72, 1.74, 1.76, 1.78], integrator)
+    print(f"{integrator}: Tw_c(48) = {t48:.5f}, Tw_c(96) = {t96:.5f}, Richardson {(4 * t96 - t48) / 3:.5f}")
     s3 = math.sqrt(3.0)
     assert t48 > t96 > s3
     order = math.log2((t48 - s3) / (t96 - s3))
@@ -79,12 +89,13 @@ def test_ensemble_refuses_rods_of_different_shape():
     {"rod": {"topology": "open", "shape": "arc", "nodes": 17, "perturbation": 0.01}, "material": {"omega0": 4.0},
      "growth": {"rate": 0.5}},
 ], ids=["closed-contact", "open-growth"])
-def test_parallel_kernels_match_serial(raw, monkeypatch):
+@pytest.mark.parametrize("integrator", ["rk4", "implicit"])
+def test_parallel_kernels_match_serial(raw, integrator, monkeypatch):
     # The GPU / very-large-rod path (one launch per RK4 stage, parallel loops
     # over (rod, node)) computes exactly what the serial CPU path computes.
     import taichirod.simulation as S
 
-    scene = tr.scene_from_dict(raw)
+    scene = tr.scene_from_dict({**raw, "run": {"integrator": integrator}})
     serial = tr.Simulation(scene)
     serial.step(400)
     monkeypatch.setattr(S, "PARALLEL_NODES_CPU", 1)

@@ -133,13 +133,14 @@ def references(tmp_path_factory):
 # In-process interruptions use SIGTERM: SIGINT may be ignored (SIG_IGN) when the tests run as
 # a background job, and the runner then rightly leaves it ignored.
 class _SignalAfter(Simulation):
-    """Sends SIGTERM to this process after the n-th `step` call (mid-interval)."""
+    """Sends SIGTERM to this process after the n-th `advance` call (the runner's
+    chunks of steps: mid-interval)."""
 
     after = 0
     calls = 0
 
-    def step(self, n=1):
-        super().step(n)
+    def advance(self, t, max_steps):
+        super().advance(t, max_steps)
         type(self).calls += 1
         if type(self).calls == type(self).after:
             os.kill(os.getpid(), signal.SIGTERM)
@@ -320,25 +321,35 @@ def test_signal_writes_checkpoint_and_resume_finishes(sig, long_reference, tmp_p
 
 
 # -- blow-up ----------------------------------------------------------------------------------------
+RK4 = ["--set", 'run.integrator="rk4"']
+
+
 def test_unstable_dt_is_refused_unless_allowed(tmp_path, capsys):
-    """A hand-set run.dt 10x the auto step is refused at validation (exit 2,
+    """RK4: a hand-set run.dt 10x the auto step is refused at validation (exit 2,
     naming run.dt, nothing written) unless run.allow_unstable_dt = true."""
     scene = write_scene(tmp_path, t_end=2.0, interval=0.1)
-    est = runner.stable_dt_estimate(load_scene(scene))
+    est = runner.stable_dt_estimate(load_scene(scene, {"run.integrator": "rk4"}))
     out = tmp_path / "run"
-    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", "--set", f"run.dt={10 * est}"])
+    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", "--set", f"run.dt={10 * est}",
+                                    *RK4])
     assert code == 2 and "run.dt" in err and "allow_unstable_dt" in err and len(err.splitlines()) == 1, err
     assert not out.exists()
 
 
-def test_unstable_dt_stops_with_code_3(tmp_path, capsys):
-    """run.dt = 10x the auto step, allowed by run.allow_unstable_dt: the energy
-    grows; the run stops, keeps the last good frame and its state."""
+@pytest.mark.parametrize("integrator", ["rk4", "implicit"])
+def test_unstable_dt_stops_with_code_3(integrator, tmp_path, capsys):
+    """A hand-set step far too large: RK4 at 10x its auto step (allowed by
+    run.allow_unstable_dt), the implicit integrator at dt = 0.25 on this
+    twisted ring (its explicit twist coupling is unstable above ~0.03). The
+    run stops, keeps the last good frame and its state."""
     scene = write_scene(tmp_path, t_end=2.0, interval=0.1)
-    est = runner.stable_dt_estimate(load_scene(scene))
+    if integrator == "rk4":
+        est = runner.stable_dt_estimate(load_scene(scene, {"run.integrator": "rk4"}))
+        extra = [*RK4, "--set", f"run.dt={10 * est}", "--set", "run.allow_unstable_dt=true"]
+    else:
+        extra = ["--set", "run.dt=0.25", "--set", "run.output_interval=0.5", "--set", "run.t_end=10"]
     out = tmp_path / "run"
-    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", "--set", f"run.dt={10 * est}",
-                                    "--set", "run.allow_unstable_dt=true"])
+    code, _, err = run_cli(capsys, ["run", str(scene), "--out", str(out), "--quiet", *extra])
     assert code == 3, err
     lines = err.splitlines()
     assert len(lines) == 1 and "Traceback" not in err
@@ -369,8 +380,10 @@ def test_check_health_names_the_likely_cause(tmp_path):
     assert runner.check_health(diag, snap, 1.0, scene, 0.02) is None
     assert "edge-length" in runner.check_health({**diag, "edge_error": 1e-2}, snap, 1.0, scene, 0.02)
     assert "energy rose" in runner.check_health({**diag, "energy": 2.0}, snap, 1.0, scene, 0.02)
-    auto = load_scene(write_scene(tmp_path))
+    auto = load_scene(write_scene(tmp_path), {"run.integrator": "rk4"})
     assert "run.dt_safety" in runner.check_health({**diag, "energy": 2.0}, snap, 1.0, auto, 0.01)
+    adaptive = load_scene(write_scene(tmp_path))          # the implicit integrator's adaptive step
+    assert "run.rtol" in runner.check_health({**diag, "energy": 2.0}, snap, 1.0, adaptive, 0.01)
     # with contact on and the contact energy dominating, the contact is blamed first
     why = runner.check_health({**diag, "energy": 2.0, "contact_energy": 1.5}, snap, 1.0, scene, 0.02, contact=True)
     assert why.split("; ", 1)[1].startswith("the contact is likely too stiff") and "contact.strength" in why

@@ -32,7 +32,7 @@ from .errors import UserError
 
 CHECKPOINT_NAME = "checkpoint.npz"
 FORMAT = "taichirod-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2          # 2: the implicit integrator's state in `par`, `t` stored
 
 # why a checkpoint was written
 PERIODIC, FINAL, INTERRUPT, BLOWUP, INITIAL = "periodic", "final", "interrupt", "blowup", "initial"
@@ -51,6 +51,8 @@ class Checkpoint:
 
     @property
     def t(self) -> float:
+        if "t" in self.state:
+            return float(self.state["t"])
         return float(self.state["t0"]) + int(self.state["nsteps"]) * float(self.state["dt"])
 
 

@@ -5,7 +5,8 @@ energy whose gradient the Taichi kernels compute (the tests compare them).
 
 Columns (names fixed: tools read them):
 t, Tw, Wr, Lk, energy, kinetic, spin, bending, twist, length, edge_error,
-max_tension, contact_energy, min_distance.
+max_tension, contact_energy, min_distance, dt (the step in use), steps
+(steps taken so far), rejected (attempts the adaptive step control rejected).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 from .writhe import writhe
 
 COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
-           "max_tension", "contact_energy", "min_distance")
+           "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected")
 
 
 def edges(x: np.ndarray, closed: bool) -> np.ndarray:
@@ -108,4 +109,7 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool) -> dict:
     tension = snap["tension"]
     d["max_tension"] = float(np.max(np.abs(tension))) if tension.size else 0.0
     d["min_distance"] = float(snap.get("min_distance", math.nan))
+    d["dt"] = float(snap.get("dt", math.nan))
+    d["steps"] = int(snap.get("steps", 0))
+    d["rejected"] = int(snap.get("rejected", 0))
     return {k: d[k] for k in COLUMNS}

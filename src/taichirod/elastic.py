@@ -47,3 +47,62 @@ def vertex_gradients(e0, e1, h, ginv, twist_excess):
 def geometric_twist_rate(kb, e0, e1, de0, de1, h):
     """ω̇_i ⊃ (1/h)[κb/(2l⁰)·ė⁰ + κb/(2l¹)·ė¹]  (paper eq. 12, discrete)."""
     return (kb.dot(de0) / (2.0 * e0.norm()) + kb.dot(de1) / (2.0 * e1.norm())) / h
+
+
+# -- exact geometric twist over a finite motion (design notes, implicit.md §3) ----
+#
+# Carry a reference director on each edge by time-parallel transport (the
+# rotation taking t_j to t_j'); the change of its discrete reference twist
+# (the angle, about t_i, between the space-parallel transport of edge i−1's
+# director and edge i's) is exactly −2π ΔWr summed over a closed rod, for any
+# step size (discrete Călugăreanu, Bergou et al. 2008). The change does not
+# depend on which director the edge started with (rotating it about t_j
+# rotates its transport by the same angle, and both twists at the edge's two
+# vertices shift by the same amount before and after), so each call starts
+# from a canonical director and no frame needs to be stored.
+
+
+@ti.func
+def parallel_transport(a, b, u):
+    """Rotate u by the rotation taking unit a to unit b about a×b:
+    R = I + [c]× + [c]×²/(1 + a·b), c = a×b (a ≠ −b)."""
+    c = a.cross(b)
+    return u + c.cross(u) + c.cross(c.cross(u)) / (1.0 + a.dot(b))
+
+
+@ti.func
+def canonical_director(t):
+    """A unit vector ⊥ t: t × (the coordinate axis least aligned with t)."""
+    ax = ti.Vector([1.0, 0.0, 0.0])
+    if ti.abs(t[1]) <= ti.abs(t[0]) and ti.abs(t[1]) <= ti.abs(t[2]):
+        ax = ti.Vector([0.0, 1.0, 0.0])
+    elif ti.abs(t[2]) < ti.abs(t[0]) and ti.abs(t[2]) < ti.abs(t[1]):
+        ax = ti.Vector([0.0, 0.0, 1.0])
+    d = t.cross(ax)
+    return d / d.norm()
+
+
+@ti.func
+def signed_angle(u, w, axis):
+    return ti.atan2(u.cross(w).dot(axis), u.dot(w))
+
+
+@ti.func
+def reference_twist_change(t0, t1, t0n, t1n):
+    """Change of the reference twist at the vertex between edges 0 and 1 when
+    their unit tangents move from (t0, t1) to (t0n, t1n) with the directors
+    carried by time-parallel transport. For small motions it equals
+    κb·ė⁰/(2l⁰) + κb·ė¹/(2l¹) (`geometric_twist_rate` × h × dt)."""
+    d0 = canonical_director(t0)
+    d1 = canonical_director(t1)
+    d0n = parallel_transport(t0, t0n, d0)
+    d1n = parallel_transport(t1, t1n, d1)
+    before = signed_angle(parallel_transport(t0, t1, d0), d1, t1)
+    after = signed_angle(parallel_transport(t0n, t1n, d0n), d1n, t1n)
+    dm = after - before
+    # each angle is in (−π, π]; the change over one step is far below π
+    if dm > ti.math.pi:
+        dm -= 2.0 * ti.math.pi
+    elif dm < -ti.math.pi:
+        dm += 2.0 * ti.math.pi
+    return dm

@@ -27,7 +27,13 @@ V_DE = 9     # total ∂E/∂e_j (edges)
 V_Q = 10     # non-tension node force q_i (nodes)
 V_KB = 11    # curvature binormal κb_i (vertices)
 V_FC = 12    # contact force (nodes)
-NV = 13
+# implicit (IMEX) integrator, nodes
+V_E1 = 13    # explicit velocity rate E_v(yₙ)
+V_V2 = 14    # stage-2 velocity (projected)
+V_B = 15     # right-hand side → solution of the banded velocity solve
+V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
+V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
+NV = 18
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)
@@ -45,7 +51,24 @@ S_CP = 11    # Thomas scratch
 S_Y = 12
 S_Z = 13
 S_DEN = 14   # contact energy per node (diagnostics)
-NS = 15
+# implicit (IMEX) integrator
+S_E1W = 15   # explicit twist rate E_ω(yₙ) (vertices)
+S_E2W = 16   # explicit twist rate E_ω(Y2)
+S_GH = 17    # reference-twist change of the stage's motion (vertices)
+S_M2 = 18    # stage-2 spin
+S_BR = 19    # right-hand side → solution of the banded twist solve
+S_BA = 20    # banded matrix entries: diagonal, first and second off-diagonal
+S_BB = 21
+S_BC = 22
+S_XD = 23    # velocity system: L D Lᵀ factors (d, l1, l2), Woodbury columns Z (4)
+S_XL1 = 24
+S_XL2 = 25
+S_XZ = 26    # .. 29
+S_WD = 30    # twist system: the same
+S_WL1 = 31
+S_WL2 = 32
+S_WZ = 33    # .. 36
+NS = 37
 
 # per-rod parameters
 P_H = 0       # edge length h(t) at the start of the current step
@@ -58,4 +81,28 @@ P_CRAD = 6    # contact radius a (0: no contact)
 P_CSTR = 7    # contact strength
 P_CEXCL = 8   # contact exclusion, in nodes along the rod
 P_CCUT = 9    # contact cutoff distance r_c (= hash cell size)
-NP = 10
+# implicit (IMEX) integrator: time, step control, factorisation cache
+P_T = 10        # rod time t
+P_DT = 11       # step in use: the next step to try (adaptive) or the fixed step
+P_DT_TRY = 12   # step of the current attempt
+P_DT_MAX = 13   # largest step allowed
+P_DT_MIN = 14   # below this the run has failed
+P_RTOL = 15     # error tolerance (0: fixed step)
+P_H0 = 16       # h at the start of the current attempt
+P_CLIP = 17     # 1 when the attempt was shortened to land on the target time
+P_ACTIVE = 18   # 1 while the rod has not reached the target time
+P_ACCEPT = 19   # 1 when the attempt is accepted
+P_ERR = 20      # error estimate of the last attempt (≤ 1: accepted)
+P_NACC = 21     # accepted steps
+P_NREJ = 22     # rejected attempts
+P_FAIL = 23     # 1 when the step fell below P_DT_MIN (the run stops)
+P_FAC_TAU = 24  # γ·dt and h of the current factorisations (−1: none)
+P_FAC_H = 25
+P_XC = 26       # velocity system corner entries A[n−1,0], A[n−2,0], A[n−1,1] (closed rods)
+P_WC = 29       # twist system corner entries
+P_DT_USE = 32   # the step in use: the last attempt's step before it was shortened to land on a target time
+P_ECHECK = 33   # 1: the energy may not rise (damped, no contact, no growth): a rise rejects the attempt
+P_DT_CEIL = 34  # learned stability ceiling (lowered by an energy rejection, relaxed 1% per accepted step)
+P_E0 = 35       # energy at the start of the attempt
+P_E1 = 36       # energy at its end
+NP = 37

@@ -248,6 +248,8 @@ class OutputWriter:
 
 
 def _fmt(v) -> str:
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+        return str(int(v))
     v = float(v)
     return repr(v) if math.isfinite(v) else str(v)
 

@@ -37,7 +37,7 @@ import numpy as np
 from . import checkpoint as CK
 from .errors import BlowUpError, SceneError, UserError
 from .output import OutputWriter, read_diagnostics
-from .scene import AUTO, Scene, scene_from_toml, stable_dt_estimate
+from .scene import AUTO, Scene, contact_dt_limit, scene_from_toml, stable_dt_estimate
 from .simulation import Simulation
 
 # Blow-up bounds checked at every output time.
@@ -104,8 +104,16 @@ def preflight(scene: Scene) -> None:
     if not frames <= MAX_FRAMES:
         raise SceneError("run.output_interval", f"expected at most {MAX_FRAMES} output frames "
                                                 f"(run.t_end / run.output_interval), got {frames:.3g}")
+    implicit = getattr(scene.run, "integrator", "rk4") == "implicit"
     try:
-        raw = stable_dt_estimate(scene) if scene.run.dt == AUTO else float(scene.run.dt)
+        if scene.run.dt != AUTO:
+            raw = float(scene.run.dt)
+        elif implicit:            # adaptive: no step count to foresee, only the contact limit to compute
+            raw = contact_dt_limit(scene)
+            if not math.isfinite(raw):
+                return
+        else:
+            raw = stable_dt_estimate(scene)
     except ArithmeticError as exc:    # e.g. a tiny contact.radius: 1/a² overflows
         contact = getattr(scene, "contact", None)
         key = "contact.radius" if contact is not None and getattr(contact, "enabled", False) else "run.dt"
@@ -273,7 +281,14 @@ def likely_cause(scene: Scene, dt: float, diag: dict | None = None, contact: boo
     if not rate * dt <= GROWTH_STEP_LIMIT:
         return (f"growth.rate = {rate:.3g} is likely too fast for the step (h grows by e^(r·dt) = "
                 f"e^{rate * dt:.3g} per step): lower growth.rate or run.dt")
-    if scene.run.dt == AUTO:
+    if getattr(scene.run, "integrator", "rk4") == "implicit":
+        if scene.run.dt == AUTO:
+            dt_part = (f'the adaptive step (run.dt = "auto", dt = {dt:.3g}, run.rtol = {scene.run.rtol:g}) could not '
+                       f"follow the motion: lower run.rtol or set run.dt_max")
+        else:
+            dt_part = (f"run.dt = {dt:.3g} is likely too large for the explicit parts of the implicit integrator "
+                       f'(twist–bending coupling, curvature, contact): lower run.dt or use run.dt = "auto"')
+    elif scene.run.dt == AUTO:
         dt_part = (f'run.dt = "auto" (dt = {dt:.3g} from run.dt_safety = {scene.run.dt_safety:g}) is likely too '
                    f"large: lower run.dt_safety or set a smaller run.dt")
     else:
@@ -414,28 +429,34 @@ def run_scene(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", forc
                 good_state = sim.state_dict()
                 bar = _progress(scene.run.t_end, progress, sim.t)
                 chunk = 16
+                first_chunk = True
                 interrupted()
                 for k in range(k0, n_out + 1):
                     t_target = min(k * scene.run.output_interval, scene.run.t_end)
-                    remaining = sim.steps_until(t_target)
-                    while remaining > 0:
-                        m = min(chunk, remaining)
+                    while not sim.reached(t_target):
+                        m = chunk
                         w = time.perf_counter()
                         try:
                             with np.errstate(all="ignore"):
-                                sim.step(m)
+                                sim.advance(t_target, m)
                         except NUMERIC_ERRORS as exc:     # NaN/inf reached Python code (e.g. regridding)
                             blow_up(sim.t, f"the integration failed ({type(exc).__name__}: {exc}); "
                                            f"{likely_cause(scene, sim.dt, None, bool(getattr(sim, 'contact', False)))}")
+                        if sim.failed:
+                            blow_up(sim.t, f"the adaptive step fell below {1e-12 * scene.run.output_interval:.3g} "
+                                           f"(rejected {sim.rejected} attempts); "
+                                           f"{likely_cause(scene, sim.dt, None, bool(getattr(sim, 'contact', False)))}")
                         w = time.perf_counter() - w
-                        remaining -= m
                         # about CHUNK_WALL_S per launch (growing at most 4x at a time)
                         target = CHUNK_WALL_S * m / max(w, 1e-9)
                         chunk = int(min(max(1.0, target), 4.0 * chunk, 1_000_000))
                         if bar is not None:
                             bar.n = round(sim.t, 10)
-                            bar.set_postfix_str(f"t={sim.t:.4g} steps={sim.nsteps}", refresh=False)
+                            if first_chunk:       # the first launch compiled the kernels: no rate from it
+                                _restart_rate(bar)
+                            bar.set_postfix_str(f"t={sim.t:.4g} dt={sim.dt:.3g} steps={sim.nsteps}", refresh=False)
                             bar.refresh()
+                        first_chunk = False
                         interrupted()
                     try:
                         with np.errstate(all="ignore"):
@@ -486,4 +507,14 @@ def _progress(total: float, enabled: bool, start: float = 0.0):
     bar = tqdm(total=total, unit="t", unit_scale=False, file=sys.stderr, dynamic_ncols=True,
                bar_format="{l_bar}{bar}| t={n:.3g}/{total:.3g} [{elapsed}<{remaining}] {postfix}")
     bar.n = round(start, 10)
+    bar.set_postfix_str("compiling kernels…", refresh=True)
     return bar
+
+
+def _restart_rate(bar) -> None:
+    """Measure the rate (and so the ETA) from now on: the first launch included
+    the kernels' compilation, which says nothing about the time left."""
+    bar.start_t = bar._time()
+    bar.last_print_t = bar.start_t
+    bar.initial = bar.n
+    bar.last_print_n = bar.n

@@ -50,3 +50,21 @@ def init_taichi(arch: str = "cpu") -> str:
         ti.init(arch=ti.gpu if use_gpu else ti.cpu, **kwargs)
     _STATE["arch"] = "gpu" if use_gpu else "cpu"
     return _STATE["arch"]
+
+
+@contextlib.contextmanager
+def lean_compile():
+    """Compile the kernels launched inside without Taichi's advanced IR
+    optimisations. The implicit step is one large kernel: those passes take
+    ~25 s on it (superlinear in its size) and make it no faster (measured:
+    the same steps/s). The switch is read when a kernel is compiled, so the
+    other kernels (RK4 included, bit-for-bit) keep the default passes."""
+    import taichi as ti
+
+    cfg = ti.lang.impl.current_cfg()
+    old = cfg.advanced_optimization
+    cfg.advanced_optimization = False
+    try:
+        yield
+    finally:
+        cfg.advanced_optimization = old

@@ -18,6 +18,8 @@ from typing import Any, Callable
 from .errors import SceneError
 
 AUTO = "auto"
+IMPLICIT_MIN_CLOSED_NODES = 5      # the cyclic banded solve needs its corners outside the band
+IMPLICIT_CONTACT_SAFETY = 0.7      # implicit step with explicit contact: dt ≤ 0.7/ω_c
 
 
 @dataclass(frozen=True)
@@ -90,8 +92,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "run": {
         "t_end": Key("float", 10.0, "end time", _pos, "> 0"),
-        "dt": Key("float_or_auto", AUTO, "time step, or 'auto' (stable estimate from h and Γ)", _pos, "> 0"),
-        "dt_safety": Key("float", 0.25, "'auto' step: dt = dt_safety·h²·√Γ (capped by damping and twist waves)",
+        "integrator": Key("str", "implicit", "'implicit' (IMEX: bending, twist waves and drag implicit; "
+                          "adaptive steps) or 'rk4' (the paper's explicit scheme, the reference)",
+                          choices=("implicit", "rk4")),
+        "dt": Key("float_or_auto", AUTO, "time step, or 'auto' (implicit: adaptive from run.rtol; rk4: the stable "
+                  "estimate from h and Γ)", _pos, "> 0"),
+        "rtol": Key("float", 0.03, "implicit, dt = 'auto': error of a step relative to the step's own change",
+                    lambda v: 0 < v <= 1, "in (0, 1]"),
+        "dt_max": Key("float_or_auto", AUTO, "implicit, dt = 'auto': the largest step ('auto': the output interval, "
+                      "and the contact limit when contact is on)", _pos, "> 0"),
+        "dt_safety": Key("float", 0.25, "rk4, dt = 'auto': dt = dt_safety·h²·√Γ (capped by damping and twist waves)",
                          lambda v: 0 < v <= 0.6, "in (0, 0.6]"),
         "output_interval": Key("float", 0.5, "time between output frames and diagnostics rows", _pos, "> 0"),
         "allow_unstable_dt": Key("bool", False, "accept a hand-set run.dt above the stability limit "
@@ -316,19 +326,52 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
         if excl >= room - 1:
             raise SceneError("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
                                           f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
+    if run["integrator"] == "implicit" and closed and rod["nodes"] < IMPLICIT_MIN_CLOSED_NODES:
+        raise SceneError("rod.nodes", f"expected at least {IMPLICIT_MIN_CLOSED_NODES} nodes for a closed rod with "
+                                      f"run.integrator = \"implicit\" (or use \"rk4\"), got {rod['nodes']}")
     if run["dt"] != AUTO and not run["allow_unstable_dt"]:
         limit = stability_limit(scene)
         if run["dt"] > limit:
+            what = (f"h = {scene.h:.3g}, Γ = {scene.material.gamma:g}" if run["integrator"] == "rk4"
+                    else f"explicit contact, radius {scene.contact_radius:.3g}")
             raise SceneError("run.dt", f"expected a step at most the stability limit {limit:.3g} "
-                                       f"(h = {scene.h:.3g}, Γ = {scene.material.gamma:g}), got {run['dt']}; "
+                                       f"({what}), got {run['dt']}; "
                                        f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
     return scene
 
 
 def stability_limit(scene: Scene) -> float:
-    """The largest hand-set step accepted: 2.4× the default 'auto' step
-    (bending: 0.6·h²√Γ; RK4 was seen to blow up at ≈ 0.7·h²√Γ)."""
-    return 2.4 * stable_dt_estimate(scene, safety=0.25)
+    """The largest hand-set step accepted. RK4: 2.4× the default 'auto' step
+    (bending: 0.6·h²√Γ; RK4 was seen to blow up at ≈ 0.7·h²√Γ). Implicit: the
+    explicit contact's limit (none without contact; the other explicit terms
+    depend on the state, see `integrators.imex.stability_step`)."""
+    if scene.run.integrator == "rk4":
+        return 2.4 * stable_dt_estimate(scene, safety=0.25)
+    return 2.0 * contact_dt_limit(scene)
+
+
+def contact_frequency(scene: Scene) -> float:
+    """Frequency of a node pressed into contact near u = 1: ω_c² ≈ 5.5 k/a with
+    k = strength·Γ⁻¹/a³ (0 without contact)."""
+    if not scene.contact.enabled:
+        return 0.0
+    a = scene.contact_radius
+    return math.sqrt(5.5 * scene.contact.strength / scene.material.gamma) / (a * a)
+
+
+def contact_dt_limit(scene: Scene) -> float:
+    """The implicit integrator's largest step with explicit contact: C_CONTACT/ω_c
+    (measured on the clover: stable at 0.75/ω_c, marginal at 1.0/ω_c, unstable
+    at 1.24/ω_c); inf without contact."""
+    w = contact_frequency(scene)
+    return IMPLICIT_CONTACT_SAFETY / w if w > 0 else math.inf
+
+
+def implicit_dt_max(scene: Scene) -> float:
+    """The largest adaptive step: run.dt_max, or the output interval and the contact limit."""
+    if scene.run.dt_max != AUTO:
+        return float(scene.run.dt_max)
+    return min(scene.run.output_interval, contact_dt_limit(scene))
 
 
 def stable_dt_estimate(scene: Scene, safety: float | None = None) -> float:
@@ -339,12 +382,10 @@ def stable_dt_estimate(scene: Scene, safety: float | None = None) -> float:
     dt = s * h * h * math.sqrt(scene.material.gamma)
     dt = min(dt, 1.0 * h)
     if scene.contact.enabled:
-        # contact stiffness per node near u = 1: ω_c² ≈ 5.5 k/a, k = strength·Γ⁻¹/a³;
-        # RK4 needs ω dt < 2.8; strands pressed to 0.8·2a are 14.5× stiffer (ω ×3.8),
-        # so keep ω_c·dt ≤ 0.5
-        a = scene.contact_radius
-        omega_c = math.sqrt(5.5 * scene.contact.strength / scene.material.gamma) / (a * a)
-        dt = min(dt, 0.5 / omega_c)
+        # contact stiffness per node near u = 1 (`contact_frequency`); RK4 needs
+        # ω dt < 2.8; strands pressed to 0.8·2a are 14.5× stiffer (ω ×3.8), so
+        # keep ω_c·dt ≤ 0.5
+        dt = min(dt, 0.5 / contact_frequency(scene))
     eta = max(scene.drag.eta1, scene.drag.eta2)
     if eta > 0:
         dt = min(dt, 1.0 / eta)

@@ -14,13 +14,14 @@ import numpy as np
 import taichi as ti
 
 from . import diagnostics as D
+from . import layout as L
+from .integrators import imex as IM
 from .integrators import rk4 as RK4
 from .integrators import stage as STG
-from . import layout as L
 from .contact import cells_size, min_distance_rows
 from .initial import initial_centreline, initial_twist
-from .runtime import init_taichi
-from .scene import AUTO, Scene, stable_dt_estimate
+from .runtime import init_taichi, lean_compile
+from .scene import AUTO, Scene, implicit_dt_max, stable_dt_estimate
 
 # Above this many nodes the parallel kernels win on a CPU (a parallel loop
 # costs ~0.1 ms to launch there); on a GPU they are always used.
@@ -30,11 +31,21 @@ GPU_RODS_PER_THREAD = 64
 
 
 def resolve_dt(scene: Scene) -> float:
-    """The step: scene.run.dt, or the stability estimate, shrunk so that the
-    output interval is a whole number of steps."""
-    dt = stable_dt_estimate(scene) if scene.run.dt == AUTO else float(scene.run.dt)
+    """The fixed step: scene.run.dt, or (RK4) the stability estimate, shrunk so
+    that the output interval is a whole number of steps. For the adaptive
+    implicit integrator (dt = "auto") this is the first step it tries."""
+    if scene.run.dt == AUTO:
+        if scene.run.integrator == "implicit":
+            return min(implicit_dt_max(scene), 0.01 * scene.run.output_interval)
+        dt = stable_dt_estimate(scene)
+    else:
+        dt = float(scene.run.dt)
     per = max(1, math.ceil(scene.run.output_interval / dt - 1e-9))
     return scene.run.output_interval / per
+
+
+def adaptive(scene: Scene) -> bool:
+    return scene.run.integrator == "implicit" and scene.run.dt == AUTO
 
 
 def _midpoints(y: np.ndarray, closed: bool) -> np.ndarray:
@@ -66,11 +77,23 @@ def rod_parameters(scene: Scene) -> np.ndarray:
     p[L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
     p[L.P_CEXCL] = scene.contact_exclusion_nodes
     p[L.P_CCUT] = scene.contact.cutoff * 2.0 * a
+    if scene.run.integrator == "implicit":
+        p[L.P_DT] = resolve_dt(scene)
+        p[L.P_DT_MAX] = implicit_dt_max(scene) if adaptive(scene) else p[L.P_DT]
+        p[L.P_DT_CEIL] = p[L.P_DT_MAX]
+        p[L.P_DT_MIN] = 1e-12 * scene.run.output_interval
+        p[L.P_DT_USE] = p[L.P_DT]
+        p[L.P_RTOL] = scene.run.rtol if adaptive(scene) else 0.0
+        # the energy of a damped, unforced rod without contact never rises: a rise is the
+        # explicit part going unstable, and the attempt is rejected
+        p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0
+                              and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0)
+        p[L.P_FAC_TAU] = p[L.P_FAC_H] = -1.0
     return p
 
 
 # keys that must agree across the rods of one batch (they fix array shapes or kernels)
-BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid")
+BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid", "run.integrator")
 
 
 def _check_batch(scenes) -> None:
@@ -102,13 +125,18 @@ class Simulation:
         self.scene = self.scenes[0]
         self.B = len(self.scenes)
         self.closed = self.scene.closed
-        self.dt = min(resolve_dt(sc) for sc in self.scenes)
+        self.implicit = self.scene.run.integrator == "implicit"
+        self._dt = min(resolve_dt(sc) for sc in self.scenes)
         self.t0 = 0.0
-        self.nsteps = 0
+        self._nsteps = 0
         self.h_grid = self.scene.h  # rod 0's edge length right after the last regrid
+        self.t_grid = 0.0           # and the time of that regrid
         self.regrids = 0
         self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
-        self.par.from_numpy(np.stack([rod_parameters(sc) for sc in self.scenes]))
+        par = np.stack([rod_parameters(sc) for sc in self.scenes])
+        if self.implicit and not any(adaptive(sc) for sc in self.scenes):
+            par[:, L.P_DT] = par[:, L.P_DT_MAX] = par[:, L.P_DT_USE] = self._dt   # fixed: the rods' smallest step
+        self.par.from_numpy(par)
         self._alloc(self.scene.rod.nodes)
         x = np.stack([initial_centreline(sc) for sc in self.scenes])
         omega = np.stack([initial_twist(sc) for sc in self.scenes])
@@ -156,54 +184,134 @@ class Simulation:
             self.omega.from_numpy(om)
 
     # -- time stepping ------------------------------------------------------
+    def _par_column(self, slot):
+        return self.par.to_numpy()[:, slot]
+
     @property
     def t(self) -> float:
-        return self.t0 + self.nsteps * self.dt
+        """Time reached by every rod of the batch."""
+        if self.implicit:
+            return float(self._par_column(L.P_T).min())
+        return self.t0 + self._nsteps * self._dt
+
+    @property
+    def dt(self) -> float:
+        """The step in use (RK4: fixed; implicit: rod 0's current step)."""
+        if self.implicit:
+            return float(self._par_column(L.P_DT_USE)[0])
+        return self._dt
+
+    @property
+    def nsteps(self) -> int:
+        """Steps taken (implicit: accepted steps of rod 0)."""
+        if self.implicit:
+            return int(self._par_column(L.P_NACC)[0])
+        return self._nsteps
+
+    @property
+    def rejected(self) -> int:
+        """Rejected attempts of rod 0 (implicit, adaptive)."""
+        return int(self._par_column(L.P_NREJ)[0]) if self.implicit else 0
+
+    @property
+    def failed(self) -> bool:
+        """The adaptive step fell below its minimum (the run cannot go on)."""
+        return bool(self.implicit and self._par_column(L.P_FAIL).max() > 0)
 
     @property
     def h(self) -> float:
         """Current edge length of rod 0."""
         return float(self.par.to_numpy()[0, L.P_H])
 
+    def _regrids_on(self) -> bool:
+        return self.scene.growth.rate > 0 and self.scene.growth.regrid
+
+    def _regrid_due(self) -> bool:
+        return self._regrids_on() and self.h >= 2.0 * self.h_grid * (1 - 1e-12)
+
     def step(self, n: int = 1):
-        """Advance n RK4 steps of size dt (regridding after each doubling)."""
+        """Advance n steps (RK4: of size dt; implicit: n attempts, accepted or
+        rejected, with no time target), regridding after each doubling."""
         n = int(n)
+        if self.implicit:
+            self.advance(math.inf, n)
+            return
         r = self.scene.growth.rate
         while n > 0:
             k = n
-            if r > 0 and self.scene.growth.regrid:
+            if self._regrids_on():
                 # steps until h reaches 2·h_grid (regrid at the first step boundary past it)
                 h = self.h
-                need = max(1, math.ceil(math.log(2.0 * self.h_grid / h) / (r * self.dt) - 1e-9))
+                need = max(1, math.ceil(math.log(2.0 * self.h_grid / h) / (r * self._dt) - 1e-9))
                 k = min(n, need)
             self._step_raw(k)
             n -= k
-            if r > 0 and self.scene.growth.regrid and self.h >= 2.0 * self.h_grid * (1 - 1e-12):
+            if self._regrid_due():
                 self.regrid()
 
     def _step_raw(self, n: int):
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
-        if (self.arch == "gpu" and self.B < GPU_RODS_PER_THREAD) or self.n >= PARALLEL_NODES_CPU:
+        if self._parallel():
             for _ in range(n):
                 for s in range(4):
-                    RK4.stage_parallel(*args, self.cells, self.dt, s, self.closed, self.contact)
-                RK4.finish_parallel(*args, self.dt, self.closed)
+                    RK4.stage_parallel(*args, self.cells, self._dt, s, self.closed, self.contact)
+                RK4.finish_parallel(*args, self._dt, self.closed)
         elif self.B > 1 or self.arch == "gpu":
-            RK4.advance_rods(*args, self.cells, self.dt, n, self.closed, self.contact)
+            RK4.advance_rods(*args, self.cells, self._dt, n, self.closed, self.contact)
         else:
-            RK4.advance_serial(*args, self.cells, self.dt, n, self.closed, self.contact)
-        self.nsteps += n
+            RK4.advance_serial(*args, self.cells, self._dt, n, self.closed, self.contact)
+        self._nsteps += n
+
+    def _parallel(self) -> bool:
+        """Parallel (rod, node) kernels: a GPU with few rods, or a very large rod."""
+        return (self.arch == "gpu" and self.B < GPU_RODS_PER_THREAD) or self.n >= PARALLEL_NODES_CPU
+
+    def _implicit_raw(self, t_target: float, max_attempts: int):
+        with lean_compile():
+            self._implicit_launch(t_target, max_attempts)
+
+    def _implicit_launch(self, t_target: float, max_attempts: int):
+        args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
+        if self._parallel():
+            for _ in range(max_attempts):
+                IM.begin_parallel(*args, t_target, self.closed)
+                for s in range(2):
+                    IM.stage_parallel(*args, self.cells, s, self.closed, self.contact)
+                if IM.finish_parallel(*args, t_target, self.closed) == 0:
+                    break
+        elif self.B > 1 or self.arch == "gpu":
+            IM.advance_rods(*args, self.cells, t_target, max_attempts, self.closed, self.contact)
+        else:
+            IM.advance_serial(*args, self.cells, t_target, max_attempts, self.closed, self.contact)
 
     def steps_until(self, t: float) -> int:
-        return max(0, int(round((t - self.t) / self.dt)))
+        """RK4: the number of steps to time t (rounded)."""
+        return max(0, int(round((t - self.t) / self._dt)))
+
+    def advance(self, t: float, max_steps: int):
+        """One chunk towards time t: at most max_steps steps (implicit: attempts);
+        stops at t, and at a regrid. The runner calls this between its checks."""
+        if not self.implicit:
+            self.step(min(self.steps_until(t), int(max_steps)))
+            return
+        target = t
+        if self._regrids_on():
+            target = min(target, self.t_grid + math.log(2.0) / self.scene.growth.rate)
+        self._implicit_raw(target, int(max_steps))
+        if self._regrid_due() and self.t >= target:
+            self.regrid()
+            self.t_grid = target
+
+    def reached(self, t: float) -> bool:
+        """Whether the batch is at time t (RK4: within half a step)."""
+        if self.implicit:
+            return self.t >= t or self.failed
+        return self.steps_until(t) == 0
 
     def advance_to(self, t: float, chunk: int = 2000):
-        """Advance to time t (rounded to a whole number of steps)."""
-        remaining = self.steps_until(t)
-        while remaining > 0:
-            k = min(chunk, remaining)
-            self.step(k)
-            remaining -= k
+        """Advance to time t (RK4: rounded to a whole number of steps)."""
+        while not self.reached(t):
+            self.advance(t, chunk)
 
     # -- regridding (paper section 5, numerics §8) ---------------------------
     def regrid(self):
@@ -223,6 +331,7 @@ class Simulation:
         p[:, L.P_H] *= 0.5
         for b, sc in enumerate(self.scenes):
             p[b, L.P_CEXCL] = sc.exclusion_nodes(p[b, L.P_H])
+        p[:, L.P_FAC_TAU] = p[:, L.P_FAC_H] = -1.0      # the implicit systems change size
         self.h_grid = float(p[0, L.P_H])
         self.par.from_numpy(p)
         self.set_state(x=x, v=v, omega=omega, spin=spin, project=True)
@@ -236,18 +345,22 @@ class Simulation:
         return {
             "x": pick(self.x.to_numpy()), "v": pick(self.v.to_numpy()), "omega": pick(self.omega.to_numpy()),
             "spin": pick(self.spin.to_numpy()), "par": pick(self.par.to_numpy()),
-            "t0": np.float64(self.t0), "nsteps": np.int64(self.nsteps), "dt": np.float64(self.dt),
+            "t0": np.float64(self.t0), "nsteps": np.int64(self._nsteps), "dt": np.float64(self._dt),
             "h_grid": np.float64(self.h_grid), "regrids": np.int64(self.regrids),
+            "t_grid": np.float64(self.t_grid), "t": np.float64(self.t),
         }
 
     def load_state_dict(self, state: dict) -> None:
         """Restore a `state_dict` (same scenes); continues exactly where it left off."""
-        self.par.from_numpy(self._batched(state["par"], 1))
+        par = self._batched(state["par"], 1).copy()
+        par[:, L.P_FAC_TAU] = par[:, L.P_FAC_H] = -1.0   # factors are not saved: refactor (bit-identically)
+        self.par.from_numpy(par)
         self.set_state(x=state["x"], v=state["v"], omega=state["omega"], spin=state["spin"], project=False)
         self.t0 = float(state["t0"])
-        self.nsteps = int(state["nsteps"])
-        self.dt = float(state["dt"])
+        self._nsteps = int(state["nsteps"])
+        self._dt = float(state["dt"])
         self.h_grid = float(state.get("h_grid", self.scene.h))
+        self.t_grid = float(state.get("t_grid", 0.0))
         self.regrids = int(state.get("regrids", 0))
 
     # -- output -------------------------------------------------------------
@@ -273,7 +386,10 @@ class Simulation:
         out = []
         for rod in rods:
             snap = {
-                "t": self.t,
+                "t": float(par[rod, L.P_T]) if self.implicit else self.t,
+                "dt": float(par[rod, L.P_DT_USE]) if self.implicit else self._dt,
+                "steps": int(par[rod, L.P_NACC]) if self.implicit else self._nsteps,
+                "rejected": int(par[rod, L.P_NREJ]) if self.implicit else 0,
                 "h": float(par[rod, L.P_H]),
                 "x": xs[rod],
                 "v": vs[rod],

@@ -1,0 +1,657 @@
+"""Implicit–explicit (IMEX) time stepping: the stiff linear parts implicit,
+the rest explicit, with exact Lk and exact edge lengths at any step size.
+
+Split of the right-hand side f(y) = E(y) + I(y), y = (x, v, ω, m)
+(design notes, implicit.md §1, §7):
+
+  I(y), linear, constant coefficients (implicit):
+      ẋ = v,
+      v̇ = −(A/h³)·DᵀD x / μ − η1 v         bending of a straight rod (the h² limit) and drag (the 1/η limit),
+      ω̇_i = (m_i − m_{i−1})/h,  ṁ_j = (ω_{j+1} − ω_j)/h − η2 m_j    the twist waves (the h CFL);
+  E(y) = f(y) − I(y) (explicit): the exact discrete bending force minus its
+      linear part, the twist–bending coupling, contact, the tension (paper
+      eqs. 17–18, from the full force balance) and the growth dilution −rω.
+  The geometric twist (eq. 12) is neither: each implicit stage adds the exact
+      reference-twist change of its motion (below).
+
+DᵀD is the discrete ∂⁴ (D the second difference at every vertex; an open
+rod's free ends give its natural boundary rows), μ the node masses. f is
+the very right-hand side RK4 integrates (`stage.evaluate_stage`); I is
+subtracted from it.
+
+Scheme: ARS(2,2,2) (Ascher, Ruuth & Spiteri 1997), second order, L-stable
+and stiffly accurate; γ = 1 − 1/√2, δ = 1 − 1/(2γ):
+
+    Y2 = yₙ + γdt [E(yₙ) + I(Y2)],
+    yₙ₊₁ = Y3 = yₙ + dt [δE(yₙ) + (1−δ)E(Y2) + (1−γ)I(Y2) + γI(Y3)].
+
+Two evaluations of f per step. Each implicit stage Y = Y* + τI(Y) (τ = γdt)
+is two banded SPD solves per rod (`banded`, cyclic for closed rods):
+
+    [(1 + τη1) M + τ² (A/h³) DᵀD] v = M v* − τ (A/h³) DᵀD x*,  x = x* + τ v      (pentadiagonal, vec3),
+    [I − c Δ_h] ω = ω* + c′ D⁻m*,  m = (m* + τ D⁺ω)/(1 + τη2),  c′ = τ/(1 + τη2), c = τc′   (tridiagonal),
+
+with ω held at an open rod's free ends (ω = ω0, no moment). The factors are
+kept while h and τ do not change (fixed steps without growth: once per run).
+
+Constraints: after each stage the positions are put back on |e_j| = h by
+Newton steps of the tension matrix and the velocity onto t_j·(v_{j+1} − v_j)
+= r h (paper eq. 19): edges hold to round-off.
+
+Exact Lk (implicit.md §3): in each implicit stage the motion is solved
+first; the twist then gets the change of the reference twist from yₙ to the
+stage's positions under time-parallel transport of the edges' directors
+(`elastic.reference_twist_change`), and only then the twist waves are
+solved. The twist solve keeps Σω on a closed rod, so Σ h ω changes by exactly
+−2π ΔWr: Lk = Tw + Wr is conserved to round-off whatever the step, until
+strands pass. (With growth the explicit dilution is made exact in total by a
+uniform O(dt³) shift, `exact_total_twist`.)
+
+Step control (run.dt = "auto"): the embedded first-order solution
+ŷ = yₙ + dt[E(yₙ) + I(Y2)] gives the local error estimate
+yₙ₊₁ − ŷ = dt[(1−δ)(E(Y2) − E(yₙ)) + γ(I(Y3) − I(Y2))]; on positions it is
+γdt(v₃ − v₂). Measured relative to the step's own change (`error_estimate`),
+it must be ≤ 1; otherwise the attempt is rejected and retried. The next step
+is dt·clamp(0.9·err^(−1/2), 0.2, 2), at most P_DT_MAX. Stability of the
+explicit part: on a damped rod without contact or growth the energy may not
+rise (a rise rejects the attempt and lowers a learned ceiling on the step);
+otherwise the step is held below measured limits (`stability_step`). Every
+rod of a batch has its own step. A step never crosses the target time: the
+last one is shortened to land on it (and does not shrink the step that
+follows).
+
+All functions work on rods b0..b1−1 with loops over (rod, node): at the top
+level of a kernel they run in parallel (`begin_parallel`, `stage_parallel`,
+`finish_parallel`), nested in a loop over rods they run serially
+(`advance_serial`, `advance_rods`).
+"""
+
+import math
+
+import taichi as ti
+
+from .. import banded as BD
+from .. import layout as L
+from ..elastic import reference_twist_change
+from ..tridiagonal import constraint_force, node_mass
+from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges, evaluate_stage, project_stage_velocity, solve_all
+
+GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
+DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
+NEWTON_SWEEPS = 3            # position projection after each stage (quadratic convergence)
+GROW_MAX, SHRINK_MIN = 2.0, 0.2
+SAFETY = 0.9
+C_TWIST = 0.04               # stability constants, measured at η = 1 with margin 1.5 (README)
+C_CURV = 0.05
+CAP_RELAX = 1e9            # with the energy check the caps are off (experiment)
+ATOL = 1e-8                # absolute floor of the error norm, in units of L (and of the twist scale)
+ENERGY_RISE = 1e-12        # relative energy rise that rejects an attempt (P_ECHECK)
+CEIL_DROP = 0.7
+CEIL_RELAX = 1.003
+
+
+@ti.func
+def _valid_vertex(v, n, closed: ti.template()):
+    """Vertex v carries a curvature (every vertex of a closed rod, the interior of an open one)."""
+    ok = True
+    if ti.static(not closed):
+        ok = v >= 1 and v <= n - 2
+    return ok
+
+
+@ti.func
+def _wrap(i, n, closed: ti.template()):
+    j = i
+    if ti.static(closed):
+        j = (i + n) % n
+    return j
+
+
+# -- the linear bending operator (A/h³)·DᵀD --------------------------------------------
+
+@ti.func
+def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), dst: ti.template(), b0, b1, n,
+                   closed: ti.template()):
+    """wv[.., dst] = (A/h³)·DᵀD x / μ for x in wv[.., src] (an acceleration)."""
+    for b, v in ti.ndrange((b0, b1), n):
+        d = ti.Vector([0.0, 0.0, 0.0])
+        if _valid_vertex(v, n, closed):
+            d = (wv[b, _wrap(v - 1, n, closed), src] - 2.0 * wv[b, v, src] + wv[b, _wrap(v + 1, n, closed), src])
+        wv[b, v, L.V_D2] = d
+    for b, i in ti.ndrange((b0, b1), n):
+        h = par[b, L.P_H]
+        s = -2.0 * wv[b, i, L.V_D2]
+        if ti.static(closed) or i >= 1:
+            s += wv[b, _wrap(i - 1, n, closed), L.V_D2]
+        if ti.static(closed) or i <= n - 2:
+            s += wv[b, _wrap(i + 1, n, closed), L.V_D2]
+        wv[b, i, dst] = par[b, L.P_GINV] / (h * h * h) * s / node_mass(h, i, n, closed)
+
+
+@ti.func
+def _dminus_spin(ws: ti.template(), b, i, n, h, slot: ti.template(), closed: ti.template()):
+    """(m_i − m_{i−1})/h at vertex i (0 at an open rod's ends, where ω is held)."""
+    r = 0.0
+    if ti.static(closed) or (i >= 1 and i <= n - 2):
+        r = (ws[b, i, slot] - ws[b, _wrap(i - 1, n, closed), slot]) / h
+    return r
+
+
+# -- the implicit systems ---------------------------------------------------------------
+
+@ti.func
+def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    """Factor both implicit matrices of every rod whose (τ, h) changed."""
+    for b, i in ti.ndrange((b0, b1), n):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
+            beta = tau * tau * par[b, L.P_GINV] / (h * h * h)
+            a = 1.0 + tau * par[b, L.P_ETA1]
+            # velocity system (1 + τη1)M + τ²(A/h³)DᵀD: Σ_v D_vi D_vj over the vertices v
+            vm = ti.cast(_valid_vertex(i - 1, n, closed), ti.f64)
+            v0 = ti.cast(_valid_vertex(i, n, closed), ti.f64)
+            vp = ti.cast(_valid_vertex(i + 1, n, closed), ti.f64)
+            ws[b, i, L.S_BA] = a * node_mass(h, i, n, closed) + beta * (vm + 4.0 * v0 + vp)
+            ws[b, i, L.S_BB] = -2.0 * beta * (v0 + vp)
+            ws[b, i, L.S_BC] = beta * vp
+    for b in range(b0, b1):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
+            BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_XD, L.S_XL1, L.S_XL2)
+            if ti.static(closed):
+                beta = tau * tau * par[b, L.P_GINV] / (h * h * h)
+                par[b, L.P_XC] = -4.0 * beta
+                par[b, L.P_XC + 1] = beta
+                par[b, L.P_XC + 2] = beta
+                BD.prepare_cyclic(ws, b, n, L.S_XD, L.S_XL1, L.S_XL2, L.S_XZ)
+    for b, i in ti.ndrange((b0, b1), n):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
+            c = tau * tau / (1.0 + tau * par[b, L.P_ETA2]) / (h * h)
+            held = False
+            if ti.static(not closed):
+                held = i == 0 or i == n - 1
+            # twist system I − cΔ (closed: cyclic); an open rod's end rows are the identity
+            diag = 1.0 + 2.0 * c
+            off = -c
+            if held:
+                diag = 1.0
+            if ti.static(not closed):
+                if i == 0 or i >= n - 2:
+                    off = 0.0
+            ws[b, i, L.S_BA] = diag
+            ws[b, i, L.S_BB] = off
+            ws[b, i, L.S_BC] = 0.0
+    for b in range(b0, b1):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
+            BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_WD, L.S_WL1, L.S_WL2)
+            if ti.static(closed):
+                c = tau * tau / (1.0 + tau * par[b, L.P_ETA2]) / (h * h)
+                par[b, L.P_WC] = -c
+                par[b, L.P_WC + 1] = 0.0
+                par[b, L.P_WC + 2] = 0.0
+                BD.prepare_cyclic(ws, b, n, L.S_WD, L.S_WL1, L.S_WL2, L.S_WZ)
+            par[b, L.P_FAC_TAU] = tau
+            par[b, L.P_FAC_H] = h
+
+
+@ti.func
+def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    """(x, v) = (x*, v*) + τ I(x, v): in x* (V_XS), v* (V_VS) and (A/h³)DᵀDx*/μ
+    (V_KX2); out x, v in V_XS, V_VS."""
+    factor_systems(ws, par, b0, b1, n, closed)
+    for b, i in ti.ndrange((b0, b1), n):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        wv[b, i, L.V_B] = node_mass(par[b, L.P_H], i, n, closed) * (wv[b, i, L.V_VS] - tau * wv[b, i, L.V_KX2])
+    for b in range(b0, b1):
+        BD.solve(ws, wv, L.V_B, b, n, L.S_XD, L.S_XL1, L.S_XL2)
+        if ti.static(closed):
+            BD.correct_cyclic(ws, par, wv, L.V_B, b, n, L.S_XZ, L.P_XC)
+    for b, i in ti.ndrange((b0, b1), n):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        wv[b, i, L.V_VS] = wv[b, i, L.V_B]
+        wv[b, i, L.V_XS] += tau * wv[b, i, L.V_B]
+
+
+@ti.func
+def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    """(ω, m) = (ω*, m*) + τ I(ω, m): in ω* (S_WS), m* (S_MS); out ω, m there.
+    Uses the factors of `factor_systems` (called by `solve_motion`)."""
+    for b, i in ti.ndrange((b0, b1), n):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        c1 = tau / (1.0 + tau * par[b, L.P_ETA2])
+        rhs = ws[b, i, L.S_WS]
+        if ti.static(closed) or (i >= 1 and i <= n - 2):
+            rhs += c1 * _dminus_spin(ws, b, i, n, h, L.S_MS, closed)
+        if ti.static(not closed):
+            # the held end values move to the right-hand side of their neighbours' rows
+            c = tau * c1 / (h * h)
+            if i == 1:
+                rhs += c * ws[b, 0, L.S_WS]
+            if i == n - 2:
+                rhs += c * ws[b, n - 1, L.S_WS]
+        ws[b, i, L.S_BR] = rhs
+    for b in range(b0, b1):
+        BD.solve(ws, ws, L.S_BR, b, n, L.S_WD, L.S_WL1, L.S_WL2)
+        if ti.static(closed):
+            BD.correct_cyclic(ws, par, ws, L.S_BR, b, n, L.S_WZ, L.P_WC)
+    ne = n if ti.static(closed) else n - 1
+    for b, i in ti.ndrange((b0, b1), n):
+        tau = GAMMA * par[b, L.P_DT_TRY]
+        m = 0.0
+        if ti.static(closed) or i < ne:
+            dw = ws[b, _wrap(i + 1, n, closed), L.S_BR] - ws[b, i, L.S_BR]
+            m = (ws[b, i, L.S_MS] + tau * dw / par[b, L.P_H]) / (1.0 + tau * par[b, L.P_ETA2])
+        ws[b, i, L.S_MS] = m
+    for b, i in ti.ndrange((b0, b1), n):
+        ws[b, i, L.S_WS] = ws[b, i, L.S_BR]
+
+
+@ti.func
+def geometric_twist(x: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
+                    closed: ti.template()):
+    """S_WS += (the reference-twist change from the step's start x to the stage
+    positions, whose unit tangents are in V_T) / h: the geometric twist (paper
+    eq. 12) of the motion so far, exactly (implicit.md §3)."""
+    for b, i in ti.ndrange((b0, b1), n):
+        if ti.static(closed) or (i >= 1 and i <= n - 2):
+            im = _wrap(i - 1, n, closed)
+            ip = _wrap(i + 1, n, closed)
+            t0 = (x[b, i] - x[b, im]).normalized()
+            t1 = (x[b, ip] - x[b, i]).normalized()
+            dm = reference_twist_change(t0, t1, wv[b, im, L.V_T], wv[b, i, L.V_T])
+            ws[b, i, L.S_GH] = dm
+            ws[b, i, L.S_WS] += dm / par[b, L.P_H]
+
+
+@ti.func
+def exact_total_twist(omega: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, s):
+    """Closed growing rod: make Σ h ω at the step's end exactly Σ hₙωₙ + Σ Δm_ref
+    (uniform shift, O(dt³)). The implicit twist solve keeps Σω and the geometric
+    twist is exact; only the explicit dilution −rω is not, and it is fixed here."""
+    for b in range(b0, b1):
+        if s == 1 and par[b, L.P_R] > 0.0:
+            before = 0.0
+            geo = 0.0
+            after = 0.0
+            for i in range(n):
+                before += omega[b, i]
+                geo += ws[b, i, L.S_GH]
+                after += ws[b, i, L.S_WS]
+            target = (par[b, L.P_H0] * before + geo) / par[b, L.P_H]
+            shift = (target - after) / n
+            for i in range(n):
+                ws[b, i, L.S_WS] += shift
+
+
+@ti.func
+def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    """Stage positions V_XS onto |e_j| = h (Newton steps of the tension matrix),
+    then the stage velocity V_VS onto t_j·(v_{j+1} − v_j) = r h (paper eq. 19)."""
+    ne = n if ti.static(closed) else n - 1
+    for _ in ti.static(range(NEWTON_SWEEPS)):
+        compute_edges(wv, ws, b0, b1, n, closed)
+        for b, j in ti.ndrange((b0, b1), ne):
+            h = par[b, L.P_H]
+            le = ws[b, j, L.S_L]
+            ws[b, j, L.S_RHS] = (h * h - le * le) / (2.0 * le)
+        solve_all(wv, ws, par, b0, b1, n, 0.0, closed)
+        for b, i in ti.ndrange((b0, b1), n):
+            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(par[b, L.P_H], i, n, closed)
+    compute_edges(wv, ws, b0, b1, n, closed)
+    project_stage_velocity(wv, ws, par, b0, b1, n, 0.0, closed)
+
+
+# -- one attempted step -------------------------------------------------------------------
+
+@ti.func
+def _vertex_energy(e0, e1, h, ginv, w, omega0, weight):
+    """Bending + twist energy of one vertex (numerics §2)."""
+    kb = 2.0 * e0.cross(e1) / (e0.norm() * e1.norm() + e0.dot(e1))
+    return ginv * kb.dot(kb) / (2.0 * h) + 0.5 * h * weight * (w - omega0) ** 2
+
+
+@ti.func
+def state_energy(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), par: ti.template(),
+                 b, n, closed: ti.template()):
+    """Kinetic + spin + bending + twist energy of rod b's state arrays (no contact)."""
+    h = par[b, L.P_H]
+    ne = n if ti.static(closed) else n - 1
+    e = 0.0
+    for i in range(n):
+        e += 0.5 * node_mass(h, i, n, closed) * v[b, i].dot(v[b, i])
+        if i < ne:
+            e += 0.5 * h * spin[b, i] ** 2
+        if _valid_vertex(i, n, closed):
+            e += _vertex_energy(x[b, i] - x[b, _wrap(i - 1, n, closed)], x[b, _wrap(i + 1, n, closed)] - x[b, i],
+                                h, par[b, L.P_GINV], omega[b, i], par[b, L.P_OMEGA0], 1.0)
+        elif ti.static(not closed):
+            e += 0.25 * h * (omega[b, i] - par[b, L.P_OMEGA0]) ** 2
+    return e
+
+
+@ti.func
+def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+    """The same energy of the stage slots (V_XS, V_VS, S_WS, S_MS)."""
+    h = par[b, L.P_H]
+    ne = n if ti.static(closed) else n - 1
+    e = 0.0
+    for i in range(n):
+        e += 0.5 * node_mass(h, i, n, closed) * wv[b, i, L.V_VS].dot(wv[b, i, L.V_VS])
+        if i < ne:
+            e += 0.5 * h * ws[b, i, L.S_MS] ** 2
+        if _valid_vertex(i, n, closed):
+            e += _vertex_energy(wv[b, i, L.V_XS] - wv[b, _wrap(i - 1, n, closed), L.V_XS],
+                                wv[b, _wrap(i + 1, n, closed), L.V_XS] - wv[b, i, L.V_XS],
+                                h, par[b, L.P_GINV], ws[b, i, L.S_WS], par[b, L.P_OMEGA0], 1.0)
+        elif ti.static(not closed):
+            e += 0.25 * h * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0]) ** 2
+    return e
+
+
+@ti.func
+def stability_step(x: ti.template(), omega: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+    """The largest step the explicit part is stable at, from the state (measured
+    on uniform rings, see the README's Integrators section): the twist–bending
+    coupling at the crossover wavenumber Γ|ω − ω0| gives dt ≤ C_TWIST/(Γ·W),
+    curvature (the straight-rod ∂⁴ acts on the tangential motion of a curved
+    rod, which the explicit part takes back) dt ≤ C_CURV·√Γ/K², with W and K
+    the RMS twist excess and curvature over the vertices (the unstable modes
+    span many vertices, so a short tight loop does not set the step alone)."""
+    gam = 1.0 / par[b, L.P_GINV]
+    w2 = 0.0
+    k2 = 0.0
+    count = 0
+    h = par[b, L.P_H]
+    for i in range(n):
+        if _valid_vertex(i, n, closed):
+            w2 += (omega[b, i] - par[b, L.P_OMEGA0]) ** 2
+            e0 = x[b, i] - x[b, _wrap(i - 1, n, closed)]
+            e1 = x[b, _wrap(i + 1, n, closed)] - x[b, i]
+            kb = 2.0 * e0.cross(e1) / (e0.norm() * e1.norm() + e0.dot(e1))
+            k2 += kb.dot(kb) / (h * h)
+            count += 1
+    w2 /= ti.max(count, 1)
+    k2 /= ti.max(count, 1)
+    return 1.0 / ti.max(gam * ti.sqrt(w2) / C_TWIST, k2 / (C_CURV * ti.sqrt(gam)) + 1e-300)
+
+
+@ti.func
+def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(),
+                  par: ti.template(), b0, b1, t_target, closed: ti.template()):
+    """Choose the step of this attempt: never past t_target; a remainder below
+    two steps is split evenly (adaptive) so that no tiny step is left; the
+    adaptive step is held to the explicit part's stability (`stability_step`)."""
+    n = x.shape[1]
+    for b in range(b0, b1):
+        t = par[b, L.P_T]
+        rem = t_target - t
+        dt = par[b, L.P_DT]
+        adaptive = par[b, L.P_RTOL] > 0.0
+        if adaptive:
+            dt = ti.min(dt, par[b, L.P_DT_CEIL])
+            if par[b, L.P_ECHECK] > 0.0:
+                par[b, L.P_E0] = state_energy(x, v, omega, spin, par, b, n, closed)
+                dt = ti.min(dt, CAP_RELAX * stability_step(x, omega, par, b, n, closed))
+            else:
+                dt = ti.min(dt, stability_step(x, omega, par, b, n, closed))
+        if rem > 0.0:
+            par[b, L.P_DT_USE] = dt
+        clip = 0.0
+        if rem <= dt * (1.0 + 1e-9):
+            dt = rem
+            clip = 1.0
+        elif adaptive and rem < 2.0 * dt:
+            dt = 0.5 * rem
+            clip = 1.0
+        par[b, L.P_DT_TRY] = dt
+        par[b, L.P_CLIP] = clip
+        par[b, L.P_H0] = par[b, L.P_H]
+        par[b, L.P_ACTIVE] = 1.0 if rem > 0.0 and par[b, L.P_FAIL] == 0.0 else 0.0
+
+
+@ti.func
+def implicit_stage(x: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
+                   closed: ti.template()):
+    """Y = Y* + τI(Y) with the geometric twist exact: motion first, projected onto
+    the constraints, then the twist of the motion, then the twist waves."""
+    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
+    solve_motion(wv, ws, par, b0, b1, n, closed)
+    project_stage(wv, ws, par, b0, b1, n, closed)
+    geometric_twist(x, wv, ws, par, b0, b1, n, closed)
+    solve_twist(ws, par, b0, b1, n, closed)
+
+
+@ti.func
+def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+                  ws: ti.template(), par: ti.template(), b0, b1, t_target, closed: ti.template()):
+    """Start an ARS(2,2,2) attempt: choose its step, load yₙ into the stage slots."""
+    n = x.shape[1]
+    begin_attempt(x, v, omega, spin, par, b0, b1, t_target, closed)
+    for b, i in ti.ndrange((b0, b1), n):
+        wv[b, i, L.V_XS] = x[b, i]
+        wv[b, i, L.V_VS] = v[b, i]
+        ws[b, i, L.S_WS] = omega[b, i]
+        ws[b, i, L.S_MS] = spin[b, i]
+
+
+@ti.func
+def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+                  ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
+                  closed: ti.template(), contact: ti.template()):
+    """Stage s of the attempt (s = 0: at yₙ, s = 1: at Y2): f there, E = f − I,
+    the next stage's base Y*, and its implicit solve:
+      s = 0:  Y* = yₙ + γdt E(yₙ)                                   → Y2,
+      s = 1:  Y* = yₙ + dt[δE(yₙ) + (1−δ)E(Y2) + (1−γ)I(Y2)]        → Y3 = yₙ₊₁.
+    E_x = 0 (ẋ = v is implicit) and E_m = 0 (the twist waves are); the
+    geometric twist is not a rate here but the exact change of each implicit
+    stage (`geometric_twist`), so the explicit twist rate left is the dilution −rω."""
+    n = x.shape[1]
+    for b, i in ti.ndrange((b0, b1), n):
+        if s == 1:
+            ws[b, i, L.S_M2] = ws[b, i, L.S_MS]
+    evaluate_stage(wv, ws, par, cells, b0, b1, n, 0.0, closed, contact)
+    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
+    for b, i in ti.ndrange((b0, b1), n):
+        dt = par[b, L.P_DT_TRY]
+        vs = wv[b, i, L.V_VS]
+        e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * vs + wv[b, i, L.V_KX2]
+        ew = _dilution(par, b, i, n, ws[b, i, L.S_WS], closed)
+        if s == 0:
+            wv[b, i, L.V_E1] = e
+            ws[b, i, L.S_E1W] = ew
+            wv[b, i, L.V_XS] = x[b, i]
+            wv[b, i, L.V_VS] = v[b, i] + GAMMA * dt * e
+            ws[b, i, L.S_WS] = omega[b, i] + GAMMA * dt * ew
+            ws[b, i, L.S_MS] = spin[b, i]
+        else:
+            wv[b, i, L.V_V2] = vs
+            ws[b, i, L.S_E2W] = ew
+            i2 = -wv[b, i, L.V_KX2] - par[b, L.P_ETA1] * vs
+            i2w = _dminus_spin(ws, b, i, n, par[b, L.P_H], L.S_M2, closed)
+            wv[b, i, L.V_XS] = x[b, i] + dt * (1.0 - GAMMA) * vs
+            wv[b, i, L.V_VS] = v[b, i] + dt * (DELTA * wv[b, i, L.V_E1] + (1.0 - DELTA) * e + (1.0 - GAMMA) * i2)
+            ws[b, i, L.S_WS] = omega[b, i] + dt * (DELTA * ws[b, i, L.S_E1W] + (1.0 - DELTA) * ew
+                                                    + (1.0 - GAMMA) * i2w)
+            ws[b, i, L.S_MS] = spin[b, i] + dt * (1.0 - GAMMA) * ws[b, i, L.S_KM]     # I_m(Y2) = f_m(Y2)
+    for b in range(b0, b1):
+        c = GAMMA if s == 0 else 1.0
+        par[b, L.P_H] = par[b, L.P_H0] * ti.exp(par[b, L.P_R] * c * par[b, L.P_DT_TRY])
+    implicit_stage(x, wv, ws, par, b0, b1, n, closed)
+    if ti.static(closed):
+        exact_total_twist(omega, ws, par, b0, b1, n, s)
+
+
+@ti.func
+def _dilution(par: ti.template(), b, i, n, w, closed: ti.template()):
+    """−rω (growth thins the twist, paper eq. 13); 0 at an open rod's held ends."""
+    r = 0.0
+    if ti.static(closed) or (i >= 1 and i <= n - 2):
+        r = -par[b, L.P_R] * w
+    return r
+
+
+@ti.func
+def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv: ti.template(), par: ti.template(),
+                   b0, b1, n, closed: ti.template()):
+    """The embedded error of the step relative to the step's own change, per rod:
+    err = max over (positions, twist) of RMS(error) / (rtol·RMS(change) + ATOL·scale),
+    scale = L for positions and max|ω| + 2π/L for twist. For a mode changing at
+    rate λ the ratio is about λ·dt/5, whatever its amplitude, so rtol bounds
+    how far the fastest active motion may move within one step."""
+    for b in range(b0, b1):
+        dt = par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        sx = 0.0
+        sw = 0.0
+        dx = 0.0
+        dw = 0.0
+        wmax = 0.0
+        for i in range(n):
+            ex = GAMMA * dt * (wv[b, i, L.V_VS] - wv[b, i, L.V_V2])
+            sx += ex.dot(ex)
+            cx = wv[b, i, L.V_XS] - x[b, i]
+            dx += cx.dot(cx)
+            ew = dt * ((1.0 - DELTA) * (ws[b, i, L.S_E2W] - ws[b, i, L.S_E1W])
+                       + GAMMA * (_dminus_spin(ws, b, i, n, h, L.S_MS, closed)
+                                  - _dminus_spin(ws, b, i, n, h, L.S_M2, closed)))
+            sw += ew * ew
+            dw += (ws[b, i, L.S_WS] - omega[b, i]) ** 2
+            wmax = ti.max(wmax, ti.abs(ws[b, i, L.S_WS]))
+        ne = n if ti.static(closed) else n - 1
+        length = ne * h
+        rtol = par[b, L.P_RTOL]
+        err = 0.0
+        if rtol > 0.0:
+            wscale = wmax + 2.0 * ti.math.pi / length
+            ax = ATOL * length * ti.sqrt(ti.cast(n, ti.f64))
+            aw = ATOL * wscale * ti.sqrt(ti.cast(n, ti.f64))
+            err = ti.max(ti.sqrt(sx) / (rtol * ti.sqrt(dx) + ax), ti.sqrt(sw) / (rtol * ti.sqrt(dw) + aw))
+            if par[b, L.P_ECHECK] > 0.0:
+                par[b, L.P_E1] = stage_energy(wv, ws, par, b, n, closed)
+        par[b, L.P_ERR] = err
+
+
+@ti.func
+def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+                   ws: ti.template(), par: ti.template(), b0, b1, t_target):
+    """Accept (commit the state, advance t and h) or reject; choose the next step."""
+    n = x.shape[1]
+    for b in range(b0, b1):
+        if par[b, L.P_ACTIVE] > 0.0:
+            err = par[b, L.P_ERR]
+            dt = par[b, L.P_DT_TRY]
+            adaptive = par[b, L.P_RTOL] > 0.0
+            ok = err <= 1.0                      # False for NaN
+            rise = False
+            if adaptive and par[b, L.P_ECHECK] > 0.0:
+                e0 = par[b, L.P_E0]
+                rise = not (par[b, L.P_E1] <= e0 + ENERGY_RISE * ti.abs(e0) + 1e-300)
+            if rise:
+                ok = False
+                par[b, L.P_DT_CEIL] = CEIL_DROP * dt
+            if not adaptive:
+                ok = True
+            par[b, L.P_ACCEPT] = 1.0 if ok else 0.0
+            fac = SHRINK_MIN                     # a NaN or huge error: shrink hard
+            if err <= 1e-30:
+                fac = GROW_MAX
+            elif err <= 1e30:
+                fac = SAFETY / ti.sqrt(err)
+            if ok:
+                if par[b, L.P_CLIP] > 0.0:
+                    par[b, L.P_T] = t_target if dt >= t_target - par[b, L.P_T] else par[b, L.P_T] + dt
+                else:
+                    par[b, L.P_T] = par[b, L.P_T] + dt
+                # par[P_H] already holds h(t + dt)
+                par[b, L.P_NACC] += 1.0
+                if adaptive:
+                    par[b, L.P_DT_CEIL] = ti.min(par[b, L.P_DT_CEIL] * CEIL_RELAX, par[b, L.P_DT_MAX])
+                    new = dt * ti.min(ti.max(fac, SHRINK_MIN), GROW_MAX)
+                    if par[b, L.P_CLIP] > 0.0:
+                        new = ti.max(new, par[b, L.P_DT])    # a shortened last step says nothing against the step
+                    par[b, L.P_DT] = ti.min(new, par[b, L.P_DT_MAX])
+            else:
+                par[b, L.P_H] = par[b, L.P_H0]
+                par[b, L.P_NREJ] += 1.0
+                par[b, L.P_DT] = dt * ti.min(ti.max(fac, SHRINK_MIN), 0.5)
+                if rise:
+                    par[b, L.P_DT] = ti.min(par[b, L.P_DT], CEIL_DROP * dt)
+                if par[b, L.P_DT] < par[b, L.P_DT_MIN]:
+                    par[b, L.P_FAIL] = 1.0
+        else:
+            par[b, L.P_ACCEPT] = 0.0
+            par[b, L.P_H] = par[b, L.P_H0]
+    for b, i in ti.ndrange((b0, b1), n):
+        if par[b, L.P_ACCEPT] > 0.0:
+            x[b, i] = wv[b, i, L.V_XS]
+            v[b, i] = wv[b, i, L.V_VS]
+            omega[b, i] = ws[b, i, L.S_WS]
+            spin[b, i] = ws[b, i, L.S_MS]
+
+
+# -- kernels ------------------------------------------------------------------------------
+
+@ti.func
+def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+             ws: ti.template(), par: ti.template(), cells: ti.template(), b, t_target, max_attempts,
+             closed: ti.template(), contact: ti.template()):
+    """Rod b to t_target (or max_attempts attempts), loops serial."""
+    k = 0
+    while par[b, L.P_T] < t_target and k < max_attempts and par[b, L.P_FAIL] == 0.0:
+        attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed)
+        for s in range(2):
+            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, contact)
+        error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed)
+        finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target)
+        k += 1
+
+
+@ti.kernel
+def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                   t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), contact: ti.template()):
+    """Every rod to t_target (or max_attempts attempts each), every loop serial."""
+    ti.loop_config(serialize=True)
+    for b in range(x.shape[0]):
+        attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, contact)
+
+
+@ti.kernel
+def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                 t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), contact: ti.template()):
+    """The same with rods in parallel (one thread per rod, each with its own step)."""
+    for b in range(x.shape[0]):
+        attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, contact)
+
+
+@ti.kernel
+def begin_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, t_target: ti.f64,
+                   closed: ti.template()):
+    """Parallel path (GPUs, very large rods): loops over (rod, node) in parallel,
+    one banded solve per rod. An attempt is begin, stage 0, stage 1, finish."""
+    attempt_begin(x, v, omega, spin, wv, ws, par, 0, x.shape[0], t_target, closed)
+
+
+@ti.kernel
+def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                   s: ti.i32, closed: ti.template(), contact: ti.template()):
+    attempt_stage(x, v, omega, spin, wv, ws, par, cells, 0, x.shape[0], s, closed, contact)
+
+
+@ti.kernel
+def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2,
+                    t_target: ti.f64, closed: ti.template()) -> ti.i32:
+    """Estimate the error, commit the attempts; returns the number of rods still short of t_target."""
+    error_estimate(x, omega, ws, wv, par, 0, x.shape[0], x.shape[1], closed)
+    finish_attempt(x, v, omega, spin, wv, ws, par, 0, x.shape[0], t_target)
+    left = 0
+    for b in range(x.shape[0]):
+        if par[b, L.P_T] < t_target and par[b, L.P_FAIL] == 0.0:
+            left += 1
+    return left
