@@ -3,10 +3,14 @@
 import math
 
 import numpy as np
+import pytest
 
 import taichirod as tr
 
 from twist_reference import reference_twist
+
+
+INTEGRATORS = ["rk4", "implicit"]
 
 
 def grower(**over):
@@ -19,10 +23,11 @@ def grower(**over):
     return tr.scene_from_dict(raw)
 
 
-def test_length_grows_exponentially_with_equal_edges_across_doublings():
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_length_grows_exponentially_with_equal_edges_across_doublings(integrator):
     # L(t) = L0 e^{rt} to < 1e-6 relative and every edge = h(t) to < 1e-6, over
     # three doublings; each regrid takes an open rod from N to 2N − 1 nodes.
-    sc = grower()
+    sc = grower(run__integrator=integrator)
     sim = tr.Simulation(sc)
     counts = [sim.n]
     worst_len = worst_edge = 0.0
@@ -81,11 +86,13 @@ def test_regrid_conserves_twist_exactly_and_keeps_energy_and_edges():
     assert abs(after["spin"] / before["spin"] - 1.0) < 0.02        # measured 0.9%
 
 
-def test_closed_ring_growing_keeps_twist_while_density_dilutes():
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_closed_ring_growing_keeps_twist_while_density_dilutes(integrator):
     # A perfect growing ring has no twist boundary and Wr = 0: Tw constant and
     # ω(t) = ω(0) e^{−rt}, both to < 1e-6 relative (across a regrid).
     sc = tr.scene_from_dict({"rod": {"nodes": 24, "perturbation": 0.0}, "twist": {"total": 1.0},
-                             "growth": {"rate": 0.1}, "run": {"t_end": 8.0, "output_interval": 0.5}})
+                             "growth": {"rate": 0.1},
+                             "run": {"t_end": 8.0, "output_interval": 0.5, "integrator": integrator}})
     sim = tr.Simulation(sc)
     w0 = sim.snapshot()["omega"].copy()
     for k in range(1, 17):

@@ -113,6 +113,8 @@ def assert_folder_consistent(out: Path, complete_frames: int | None = None):
 def _scene(kind: str, folder: Path):
     if kind == "closed":
         return load_scene(write_scene(folder, t_end=3.0, interval=0.1))
+    if kind == "closed-rk4":
+        return load_scene(write_scene(folder, t_end=3.0, interval=0.1), {"run.integrator": "rk4"})
     if kind == "growth":   # doublings at t = 0.69 and 1.39: regrids before and after the stop
         return load_scene(OPEN_SCENE, {"rod.nodes": 24, "run.t_end": 1.5, "run.output_interval": 0.1,
                                        "growth.rate": 1.0})
@@ -123,7 +125,7 @@ def _scene(kind: str, folder: Path):
 def references(tmp_path_factory):
     base = tmp_path_factory.mktemp("ref")
     out = {}
-    for kind in ("closed", "open", "growth"):
+    for kind in ("closed", "closed-rk4", "open", "growth"):
         ref = base / kind
         runner.run_scene(_scene(kind, base), ref, progress=False)
         out[kind] = ref
@@ -146,7 +148,7 @@ class _SignalAfter(Simulation):
             os.kill(os.getpid(), signal.SIGTERM)
 
 
-@pytest.mark.parametrize("kind", ["closed", "open", "growth"])
+@pytest.mark.parametrize("kind", ["closed", "closed-rk4", "open", "growth"])
 @pytest.mark.parametrize("where", ["frame", "mid-interval"])
 def test_resume_equals_uninterrupted(kind, where, references, tmp_path, capsys, monkeypatch):
     scene = _scene(kind, tmp_path)

@@ -133,10 +133,11 @@ class Simulation:
         self.t_grid = 0.0           # and the time of that regrid
         self.regrids = 0
         self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
+        self._par_cache = None
         par = np.stack([rod_parameters(sc) for sc in self.scenes])
         if self.implicit and not any(adaptive(sc) for sc in self.scenes):
             par[:, L.P_DT] = par[:, L.P_DT_MAX] = par[:, L.P_DT_USE] = self._dt   # fixed: the rods' smallest step
-        self.par.from_numpy(par)
+        self._set_par(par)
         self._alloc(self.scene.rod.nodes)
         x = np.stack([initial_centreline(sc) for sc in self.scenes])
         omega = np.stack([initial_twist(sc) for sc in self.scenes])
@@ -184,8 +185,19 @@ class Simulation:
             self.omega.from_numpy(om)
 
     # -- time stepping ------------------------------------------------------
+    def _par_numpy(self) -> np.ndarray:
+        """A NumPy copy of the parameter array, cached until a kernel or a
+        setter writes it (each copy is a kernel launch, ~1 ms)."""
+        if self._par_cache is None:
+            self._par_cache = self.par.to_numpy()
+        return self._par_cache
+
+    def _set_par(self, p: np.ndarray) -> None:
+        self.par.from_numpy(p)
+        self._par_cache = None
+
     def _par_column(self, slot):
-        return self.par.to_numpy()[:, slot]
+        return self._par_numpy()[:, slot]
 
     @property
     def t(self) -> float:
@@ -221,7 +233,7 @@ class Simulation:
     @property
     def h(self) -> float:
         """Current edge length of rod 0."""
-        return float(self.par.to_numpy()[0, L.P_H])
+        return float(self._par_numpy()[0, L.P_H])
 
     def _regrids_on(self) -> bool:
         return self.scene.growth.rate > 0 and self.scene.growth.regrid
@@ -261,6 +273,7 @@ class Simulation:
         else:
             RK4.advance_serial(*args, self.cells, self._dt, n, self.closed, self.contact)
         self._nsteps += n
+        self._par_cache = None
 
     def _parallel(self) -> bool:
         """Parallel (rod, node) kernels: a GPU with few rods, or a very large rod."""
@@ -269,6 +282,7 @@ class Simulation:
     def _implicit_raw(self, t_target: float, max_attempts: int):
         with lean_compile():
             self._implicit_launch(t_target, max_attempts)
+        self._par_cache = None
 
     def _implicit_launch(self, t_target: float, max_attempts: int):
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
@@ -327,13 +341,13 @@ class Simulation:
         xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
         rods = [_refine(xs[b], vs[b], oms[b], sps[b], self.closed) for b in range(self.B)]
         x, v, omega, spin = (np.stack([r[k] for r in rods]) for k in range(4))
-        p = self.par.to_numpy()
+        p = self._par_numpy().copy()
         p[:, L.P_H] *= 0.5
         for b, sc in enumerate(self.scenes):
             p[b, L.P_CEXCL] = sc.exclusion_nodes(p[b, L.P_H])
         p[:, L.P_FAC_TAU] = p[:, L.P_FAC_H] = -1.0      # the implicit systems change size
         self.h_grid = float(p[0, L.P_H])
-        self.par.from_numpy(p)
+        self._set_par(p)
         self.set_state(x=x, v=v, omega=omega, spin=spin, project=True)
         self.regrids += 1
 
@@ -344,7 +358,7 @@ class Simulation:
         pick = (lambda a: a[0]) if self.B == 1 else (lambda a: a)
         return {
             "x": pick(self.x.to_numpy()), "v": pick(self.v.to_numpy()), "omega": pick(self.omega.to_numpy()),
-            "spin": pick(self.spin.to_numpy()), "par": pick(self.par.to_numpy()),
+            "spin": pick(self.spin.to_numpy()), "par": pick(self._par_numpy().copy()),
             "t0": np.float64(self.t0), "nsteps": np.int64(self._nsteps), "dt": np.float64(self._dt),
             "h_grid": np.float64(self.h_grid), "regrids": np.int64(self.regrids),
             "t_grid": np.float64(self.t_grid), "t": np.float64(self.t),
@@ -354,7 +368,7 @@ class Simulation:
         """Restore a `state_dict` (same scenes); continues exactly where it left off."""
         par = self._batched(state["par"], 1).copy()
         par[:, L.P_FAC_TAU] = par[:, L.P_FAC_H] = -1.0   # factors are not saved: refactor (bit-identically)
-        self.par.from_numpy(par)
+        self._set_par(par)
         self.set_state(x=state["x"], v=state["v"], omega=state["omega"], spin=state["spin"], project=False)
         self.t0 = float(state["t0"])
         self._nsteps = int(state["nsteps"])
@@ -380,7 +394,7 @@ class Simulation:
         rods = range(self.B) if rods is None else rods
         self._evaluate()
         xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
-        ws, par = self.ws.to_numpy(), self.par.to_numpy()
+        ws, par = self.ws.to_numpy(), self._par_numpy()
         ne = self.n if self.closed else self.n - 1
         rows_by_excl = {}      # one min-distance launch per distinct exclusion, not per rod
         out = []
@@ -407,7 +421,7 @@ class Simulation:
     def min_distance(self, rod: int = 0) -> float:
         """Smallest distance between points more than the contact exclusion
         apart along the rod (inf when the rod is too short to have such a pair)."""
-        return self._min_distance(rod, int(self.par.to_numpy()[rod, L.P_CEXCL]))
+        return self._min_distance(rod, int(self._par_numpy()[rod, L.P_CEXCL]))
 
     def _min_distance(self, rod: int, excl: int, cache: dict | None = None) -> float:
         cache = {} if cache is None else cache

@@ -83,7 +83,7 @@ GROW_MAX, SHRINK_MIN = 2.0, 0.2
 SAFETY = 0.9
 C_TWIST = 0.04               # stability constants, measured at η = 1 with margin 1.5 (README)
 C_CURV = 0.05
-CAP_RELAX = 1e9            # with the energy check the caps are off (experiment)
+LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
 ATOL = 1e-8                # absolute floor of the error norm, in units of L (and of the twist scale)
 ENERGY_RISE = 1e-12        # relative energy rise that rejects an attempt (P_ECHECK)
 CEIL_DROP = 0.7
@@ -318,27 +318,9 @@ def _vertex_energy(e0, e1, h, ginv, w, omega0, weight):
 
 
 @ti.func
-def state_energy(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), par: ti.template(),
-                 b, n, closed: ti.template()):
-    """Kinetic + spin + bending + twist energy of rod b's state arrays (no contact)."""
-    h = par[b, L.P_H]
-    ne = n if ti.static(closed) else n - 1
-    e = 0.0
-    for i in range(n):
-        e += 0.5 * node_mass(h, i, n, closed) * v[b, i].dot(v[b, i])
-        if i < ne:
-            e += 0.5 * h * spin[b, i] ** 2
-        if _valid_vertex(i, n, closed):
-            e += _vertex_energy(x[b, i] - x[b, _wrap(i - 1, n, closed)], x[b, _wrap(i + 1, n, closed)] - x[b, i],
-                                h, par[b, L.P_GINV], omega[b, i], par[b, L.P_OMEGA0], 1.0)
-        elif ti.static(not closed):
-            e += 0.25 * h * (omega[b, i] - par[b, L.P_OMEGA0]) ** 2
-    return e
-
-
-@ti.func
 def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
-    """The same energy of the stage slots (V_XS, V_VS, S_WS, S_MS)."""
+    """Kinetic + spin + bending + twist energy of rod b's stage slots (V_XS, V_VS,
+    S_WS, S_MS; no contact)."""
     h = par[b, L.P_H]
     ne = n if ti.static(closed) else n - 1
     e = 0.0
@@ -396,11 +378,11 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         adaptive = par[b, L.P_RTOL] > 0.0
         if adaptive:
             dt = ti.min(dt, par[b, L.P_DT_CEIL])
-            if par[b, L.P_ECHECK] > 0.0:
-                par[b, L.P_E0] = state_energy(x, v, omega, spin, par, b, n, closed)
-                dt = ti.min(dt, CAP_RELAX * stability_step(x, omega, par, b, n, closed))
-            else:
+            if par[b, L.P_ECHECK] == 0.0:      # no energy check: hold the step below the measured limits
                 dt = ti.min(dt, stability_step(x, omega, par, b, n, closed))
+            # down to the ladder dt_max·2^(−k/LADDER): the factorisations are reused while the rung stays
+            rung = ti.ceil(LADDER * ti.log(par[b, L.P_DT_MAX] / dt) / ti.log(2.0) - 1e-9)
+            dt = par[b, L.P_DT_MAX] * ti.exp(-ti.max(rung, 0.0) * ti.log(2.0) / LADDER)
         if rem > 0.0:
             par[b, L.P_DT_USE] = dt
         clip = 0.0
@@ -439,6 +421,9 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         wv[b, i, L.V_VS] = v[b, i]
         ws[b, i, L.S_WS] = omega[b, i]
         ws[b, i, L.S_MS] = spin[b, i]
+    for b in range(b0, b1):
+        if par[b, L.P_ECHECK] > 0.0 and par[b, L.P_RTOL] > 0.0:
+            par[b, L.P_E0] = stage_energy(wv, ws, par, b, n, closed)
 
 
 @ti.func
