@@ -73,7 +73,7 @@ def parse_args(argv=None):
 
 # ---------------------------------------------------------------- taichirod
 
-def tr_scene(n, dt="auto", closed=True):
+def tr_scene(n, dt="auto", closed=True, integrator="rk4", t_end=1.0):
     """n elements: a ring of n nodes, or an open straight rod of n + 1 nodes."""
     import taichirod as tr
 
@@ -83,18 +83,18 @@ def tr_scene(n, dt="auto", closed=True):
         "material": {"gamma": 1.0},
         "twist": {"total": float(TWIST_TURNS if closed else 0)},
         "drag": {"eta1": DRAG, "eta2": DRAG},
-        "run": {"t_end": 1.0, "output_interval": 1.0, "dt": dt},
+        "run": {"t_end": t_end, "output_interval": 1.0, "dt": dt, "integrator": integrator},
     })
 
 
 class TaichiRod:
     name = "taichirod"
 
-    def __init__(self, n, arch, dt="auto", closed=True):
+    def __init__(self, n, arch, dt="auto", closed=True, integrator="rk4", t_end=1.0):
         import taichirod as tr
 
         self.closed = closed
-        self.sim = tr.Simulation(tr_scene(n, dt, closed), arch=arch)
+        self.sim = tr.Simulation(tr_scene(n, dt, closed, integrator, t_end), arch=arch)
         self.dt = self.sim.dt
 
     def initial_state(self):
@@ -204,6 +204,59 @@ def steps_per_second(model, budget_s):
     return k / best
 
 
+T_IMPLICIT = 5.0      # the implicit run is timed over t in [0, T] from the perturbed start (adaptive steps)
+
+
+def implicit_seconds_per_unit(n, arch, closed, budget_s):
+    """Wall seconds per simulated time unit of the adaptive implicit integrator,
+    from the same perturbed start over t in [0, T_IMPLICIT] (the steps grow as the
+    ring relaxes, so the start, where they are smallest, is included); best of
+    up to 3 repeats within the budget. Returns (s per time unit, steps, state)."""
+    TaichiRod(16, arch, closed=closed, integrator="implicit").sim.advance_to(0.1)    # compile / load
+    best, steps, state = math.inf, 0, None
+    t_all = time.perf_counter()
+    for _ in range(3):
+        model = TaichiRod(n, arch, closed=closed, integrator="implicit", t_end=T_IMPLICIT)
+        t0 = time.perf_counter()
+        model.sim.advance_to(T_IMPLICIT)
+        best = min(best, (time.perf_counter() - t0) / T_IMPLICIT)
+        steps, state = model.sim.nsteps, model.state()
+        if time.perf_counter() - t_all > budget_s:
+            break
+    return best, steps, state
+
+
+def evaluation_times(ea, arch, slenderness, cfl, n=1600, reps=200):
+    """One right-hand-side evaluation at N = n: taichirod's (edges, velocity
+    projection, elastic forces, tension solve, twist rates; k evaluations in
+    one kernel launch, so no launch cost) against PyElastica's internal forces
+    and torques, and its whole PositionVerlet step (one force evaluation plus
+    the kinematic updates and damping). Best of 3, microseconds."""
+    from taichirod.integrators import stage as STG
+
+    tri = TaichiRod(n, arch)
+    sim = tri.sim
+    args = (sim.x, sim.v, sim.omega, sim.spin, sim.wv, sim.ws, sim.par, sim.cells)
+    STG.evaluate_repeat(*args, 2, sim.closed, sim.contact)
+    x, om = tri.initial_state()
+    pe = ElasticaRod(ea, x, om, slenderness, cfl)
+    block = list(pe.sim.final_systems())[0]
+    block.compute_internal_forces_and_torques(np.float64(0.0))
+    pe.step(2)
+    out = {}
+    for name, fn in (("taichirod", lambda: STG.evaluate_repeat(*args, reps, sim.closed, sim.contact)),
+                     ("pe_forces", lambda: [block.compute_internal_forces_and_torques(np.float64(0.0))
+                                            for _ in range(reps)]),
+                     ("pe_step", lambda: pe.step(reps))):
+        best = math.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            fn()
+            best = min(best, (time.perf_counter() - t0) / reps)
+        out[name] = best * 1e6
+    return out
+
+
 def shape_dev(x, closed):
     """RMS distance of the nodes x (N,3) from their best-fit plane (ring) or line (open rod):
     0 for the round ring and the straight rod, the states the 1e-3 perturbation relaxes to."""
@@ -281,25 +334,27 @@ def _tr_stable(n, arch, dt, closed):
 
 
 def cross_check(ea, arch, slenderness, cfl, closed, n=64, times=(1.0, 5.0, 20.0), max_steps=300_000):
-    """Same problem? Both codes from the same state to the same times (N = 64, cheap)."""
+    """Same problem? The three from the same state to the same times (N = 64, cheap)."""
     tri = TaichiRod(n, arch, closed=closed)
+    imp = TaichiRod(n, arch, closed=closed, integrator="implicit", t_end=max(times))
     x, om = tri.initial_state()
     pe = ElasticaRod(ea, x, om, slenderness, cfl, closed)
     times = [t for t in times if t / pe.dt <= max_steps] or [max_steps * pe.dt]
     what = "ring" if closed else "straight rod"
     print()
-    print(f"Same problem, N = {n}: both from the same perturbed {what} (shape deviation "
+    print(f"Same problem, N = {n}: all from the same perturbed {what} (shape deviation "
           f"{shape_dev(x, closed):.2e}) to the same times:")
     print()
-    print("| t | PyElastica shape dev. | taichirod shape dev. | PyElastica max \\|v\\| "
-          "| taichirod max \\|v\\| |")
-    print("|---:|---:|---:|---:|---:|")
+    print("| t | PyElastica shape dev. | RK4 shape dev. | implicit shape dev. | PyElastica max \\|v\\| "
+          "| RK4 max \\|v\\| | implicit max \\|v\\| |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     with np.errstate(all="ignore"):
         for t in times:
             pe.step(max(0, int(round((t - pe.t) / pe.dt))))
-            tri.step(tri.sim.steps_until(t))
-            p, q = pe.state(), tri.state()
-            print(f"| {p[0]:.3g} | {p[2]:.2e} | {q[2]:.2e} | {p[3]:.2e} | {q[3]:.2e} |")
+            tri.sim.advance_to(t)
+            imp.sim.advance_to(t)
+            p, q, r = pe.state(), tri.state(), imp.state()
+            print(f"| {p[0]:.3g} | {p[2]:.2e} | {q[2]:.2e} | {r[2]:.2e} | {p[3]:.2e} | {q[3]:.2e} | {r[3]:.2e} |")
 
 
 def main(argv=None):
@@ -341,53 +396,74 @@ def main(argv=None):
           f"PositionVerlet at dt = {args.pe_cfl:g}·2/ω_max, ω_max² = 4c²/dx² + 4α_c·G/(ρr²) "
           f"(stretch wave + rotary-inertia shear mode); taichirod: RK4 at its auto dt = 0.25·h².")
     print()
-    print("| N | PyElastica dt | PyElastica steps/s | taichirod dt | taichirod RK4 steps/s "
-          "| PyElastica s per time unit | taichirod s per time unit | taichirod ÷ PyElastica |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
-    after, rows = [], []
-    for n in ([64, 256] if args.quick else [64, 256, 1024]):
+    print("| N | PyElastica dt | PyElastica s per time unit | RK4 dt | RK4 s per time unit "
+          "| implicit steps per time unit | implicit s per time unit | implicit ÷ PyElastica | RK4 ÷ PyElastica |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    after, rows, implicit_rows = [], [], []
+    sizes = [64, 256] if args.quick else [64, 256, 1024, 4096]
+    for n in sizes:
         tri = TaichiRod(n, arch, closed=closed)
         x, om = tri.initial_state()
         pe = ElasticaRod(ea, x, om, args.slenderness, args.pe_cfl, closed)
         with np.errstate(all="ignore"):
             pe_sps = steps_per_second(pe, args.budget)
             tr_sps = steps_per_second(tri, args.budget)
+            imp_unit, imp_steps, imp_state = implicit_seconds_per_unit(n, arch, closed, 3 * args.budget)
         pe_unit = 1.0 / (pe.dt * pe_sps)
         tr_unit = 1.0 / (tri.dt * tr_sps)
-        print(f"| {n} | {pe.dt:.3g} | {pe_sps:,.0f} | {tri.dt:.3g} | {tr_sps:,.0f} "
-              f"| {pe_unit:.3g} | {tr_unit:.3g} | {tr_unit / pe_unit:.3g} |", flush=True)
-        after.append((n, pe.state(), tri.state()))
+        print(f"| {n} | {pe.dt:.3g} | {pe_unit:.3g} | {tri.dt:.3g} | {tr_unit:.3g} "
+              f"| {imp_steps / T_IMPLICIT:.0f} | {imp_unit:.3g} | {imp_unit / pe_unit:.3g} | {tr_unit / pe_unit:.3g} |",
+              flush=True)
+        after.append((n, pe.state(), tri.state(), imp_state))
         rows.append((n, pe_sps, tr_sps))
+        implicit_rows.append((n, imp_unit, pe_unit))
+    big = [(n, u) for n, u, _ in implicit_rows if n >= 256]
+    if len(big) >= 2:
+        slope = np.polyfit(np.log([n for n, _ in big]), np.log([u for _, u in big]), 1)[0]
+        print()
+        print(f"Implicit cost of a simulated time unit ∝ N^{slope:.2f} from N = {big[0][0]} to {big[-1][0]} "
+              f"(PyElastica's ∝ N^{np.polyfit(np.log([n for n, _, _ in implicit_rows if n >= 256]), np.log([p for n, _, p in implicit_rows if n >= 256]), 1)[0]:.2f}).")
     print()
     print("State after the timed runs (t reached; both must stay unstretched, and the 1e-3 perturbation "
           "decays in both; shape dev. = RMS distance from the best-fit " + ("plane" if closed else "line") + "):")
     print()
     print("| N | PyElastica t | max \\|stretch\\| | shape dev. | max \\|v\\| "
-          "| taichirod t | edge error | shape dev. | max \\|v\\| |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for n, pst, tst in after:
-        bad = "" if (sane(pst) and sane(tst)) else " UNSTABLE"
+          "| RK4 t | edge error | shape dev. | implicit t | edge error | shape dev. |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n, pst, tst, ist in after:
+        bad = "" if (sane(pst) and sane(tst) and sane(ist)) else " UNSTABLE"
         print(f"| {n} | {pst[0]:.3g} | {pst[1]:.1e} | {pst[2]:.1e} | {pst[3]:.1e} "
-              f"| {tst[0]:.3g} | {tst[1]:.1e} | {tst[2]:.1e} | {tst[3]:.1e} |{bad}")
+              f"| {tst[0]:.3g} | {tst[1]:.1e} | {tst[2]:.1e} | {ist[0]:.3g} | {ist[1]:.1e} | {ist[2]:.1e} |{bad}")
+    ev = evaluation_times(ea, arch, args.slenderness, args.pe_cfl)
+    print()
+    print("One force evaluation at N = 1600 (µs, best of 3; taichirod's in one kernel launch):")
+    print()
+    print("| taichirod right-hand side | PyElastica internal forces + torques | PyElastica PositionVerlet step "
+          "| taichirod speed-up vs forces | vs step |")
+    print("|---:|---:|---:|---:|---:|")
+    print(f"| {ev['taichirod']:.0f} | {ev['pe_forces']:.0f} | {ev['pe_step']:.0f} "
+          f"| {ev['pe_forces'] / ev['taichirod']:.2f}x | {ev['pe_step'] / ev['taichirod']:.2f}x |")
     cross_check(ea, arch, args.slenderness, args.pe_cfl, closed)
     if not args.no_edge_scan:
-        edge_scan(ea, arch, args.slenderness, closed, rows)
+        edge_scan(ea, arch, args.slenderness, closed, [r for r in rows if r[0] <= 1024])
     n_cross = L_RING / r
     print()
     print("Notes:")
-    print("- taichirod ÷ PyElastica > 1 means PyElastica simulates one time unit faster. Both codes run "
-          "single-threaded here (numba kernels; taichirod's serial CPU kernel).")
+    print("- A ratio > 1 means PyElastica simulates one time unit faster. Both codes run single-threaded here "
+          "(numba kernels; taichirod's serial CPU kernel).")
     print("- PyElastica resolves shear/stretch (extensible Cosserat) waves and the rotary inertia of the "
           "cross-sections, so its step is tied to them: dt ≈ cfl·dx·r/2 while dx < r (stretch waves), "
           "dt ∝ r² once dx > r (shear mode). taichirod enforces inextensibility by the tension solve "
-          "(no stretch or shear waves), and its explicit step is limited by bending waves instead: "
-          "dt ∝ h², independent of r.")
-    print(f"- So taichirod's step is the larger one only while h > ~r, i.e. N < ~L/r = {n_cross:.0f} at this "
-          f"slenderness; on finer grids PyElastica's step is larger. PyElastica's time per time unit grows "
-          f"as 1/r to 1/r² for more slender rods (the Kirchhoff limit r → 0 that taichirod models); "
-          f"taichirod's does not depend on r (--slenderness to try).")
-    print("- Per step, PositionVerlet evaluates the forces once; taichirod's RK4 evaluates them four times, "
-          "each with two tridiagonal solves (tension and velocity projection), plus a position projection.")
+          "(no stretch or shear waves). Its RK4 step is limited by bending waves, dt ∝ h², independent of r; "
+          "its implicit integrator (the default) takes bending, twist waves and drag implicitly and picks "
+          "its step from an error estimate: dt is set by the motion, not by h or r.")
+    print(f"- The implicit row is timed over t in [0, {T_IMPLICIT:g}] from the perturbed start (its steps are "
+          f"smallest there and grow as the ring relaxes); RK4 and PyElastica are extrapolated from steps/s at "
+          f"their fixed steps. PyElastica's time per time unit grows as 1/r to 1/r² for more slender rods "
+          f"(--slenderness); taichirod's does not depend on r. At this slenderness N·r/L = 1 at N = {n_cross:.0f}.")
+    print("- Per step, PositionVerlet evaluates the forces once; RK4 four times, the implicit integrator "
+          "twice plus two banded solves, each evaluation with two tridiagonal solves (tension and velocity "
+          "projection).")
     print(f"- The models differ: PyElastica's twist inertia is μr²/2 (twist waves at √2/r = {math.sqrt(2) / r:.3g} "
           f"vs taichirod's unit speed) and it has bending rotary inertia μr²/4; taichirod has neither "
           f"stretch nor shear, and it holds edges to round-off where PyElastica stretches by the tension "

@@ -233,3 +233,20 @@ def test_bsubtilis_literal_r001_does_not_buckle_within_70_time_units():
     assert np.all(np.abs(d["Wr"][d["t"] >= 5.0]) < 1e-6)
     assert np.all(d["contact_energy"] == 0.0)
     assert d["omega_mid"][-1] > 0.75 * sc.material.omega0, d["omega_mid"][-1]
+
+
+@pytest.mark.slow
+def test_bsubtilis_implicit_matches_rk4_onset_and_contact():
+    # The implicit integrator (the default, adaptive) against RK4 at its stable
+    # step on the whole Fig. 8 run: writhing onset (first output with |Wr| > 0.01)
+    # and first contact (contact energy > 0) within 0.5 time units (measured: the
+    # same output, 35.5 and 47.75), final Tw within 1%.
+    res = {}
+    for integrator in ("rk4", "implicit"):
+        sc, sim, d, _ = _run({"run.integrator": integrator})
+        t = d["t"]
+        res[integrator] = (t[np.argmax(np.abs(d["Wr"]) > 0.01)], t[np.argmax(d["contact_energy"] > 0)], d["Tw"][-1])
+    (w_a, c_a, tw_a), (w_b, c_b, tw_b) = res["rk4"], res["implicit"]
+    print(f"onset {w_a} vs {w_b}, contact {c_a} vs {c_b}, Tw(70) {tw_a:.4f} vs {tw_b:.4f}")
+    assert abs(w_b - w_a) <= 0.5 and abs(c_b - c_a) <= 0.5
+    assert abs(tw_b / tw_a - 1.0) < 0.01

@@ -105,4 +105,5 @@ P_ECHECK = 33   # 1: the energy may not rise (damped, no contact, no growth): a 
 P_DT_CEIL = 34  # learned stability ceiling (lowered by an energy rejection, relaxed 1% per accepted step)
 P_E0 = 35       # energy at the start of the attempt
 P_E1 = 36       # energy at its end
-NP = 37
+P_ATOL = 37     # absolute floor of the error norm, relative to L (and to the twist scale)
+NP = 38

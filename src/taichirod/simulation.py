@@ -28,6 +28,9 @@ from .scene import AUTO, Scene, implicit_dt_max, stable_dt_estimate
 PARALLEL_NODES_CPU = 50_000
 # On a GPU a batch of at least this many rods runs one thread per rod.
 GPU_RODS_PER_THREAD = 64
+# Absolute floor of the implicit integrator's error norm, relative to the rod length
+# (and to the twist scale): motions smaller than this do not hold the step down.
+IMPLICIT_ATOL = 1e-6
 
 
 def resolve_dt(scene: Scene) -> float:
@@ -84,6 +87,7 @@ def rod_parameters(scene: Scene) -> np.ndarray:
         p[L.P_DT_MIN] = 1e-12 * scene.run.output_interval
         p[L.P_DT_USE] = p[L.P_DT]
         p[L.P_RTOL] = scene.run.rtol if adaptive(scene) else 0.0
+        p[L.P_ATOL] = IMPLICIT_ATOL
         # the energy of a damped, unforced rod without contact never rises: a rise is the
         # explicit part going unstable, and the attempt is rejected
         p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0

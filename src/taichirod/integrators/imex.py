@@ -84,7 +84,6 @@ SAFETY = 0.9
 C_TWIST = 0.04               # stability constants, measured at η = 1 with margin 1.5 (README)
 C_CURV = 0.05
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
-ATOL = 1e-8                # absolute floor of the error norm, in units of L (and of the twist scale)
 ENERGY_RISE = 1e-12        # relative energy rise that rejects an attempt (P_ECHECK)
 CEIL_DROP = 0.7
 CEIL_RELAX = 1.003
@@ -515,8 +514,8 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
         err = 0.0
         if rtol > 0.0:
             wscale = wmax + 2.0 * ti.math.pi / length
-            ax = ATOL * length * ti.sqrt(ti.cast(n, ti.f64))
-            aw = ATOL * wscale * ti.sqrt(ti.cast(n, ti.f64))
+            ax = par[b, L.P_ATOL] * length * ti.sqrt(ti.cast(n, ti.f64))
+            aw = par[b, L.P_ATOL] * wscale * ti.sqrt(ti.cast(n, ti.f64))
             err = ti.max(ti.sqrt(sx) / (rtol * ti.sqrt(dx) + ax), ti.sqrt(sw) / (rtol * ti.sqrt(dw) + aw))
             if par[b, L.P_ECHECK] > 0.0:
                 par[b, L.P_E1] = stage_energy(wv, ws, par, b, n, closed)

@@ -227,3 +227,15 @@ def project(x: VEC2, v: VEC2, omega: SCA2, wv: VEC3, ws: SCA3, par: SCA2, iterat
     ti.loop_config(serialize=True)
     for _ in range(iterations):
         project_state(x, v, omega, wv, ws, par, 0, x.shape[0], x.shape[1], closed)
+
+
+@ti.kernel
+def evaluate_repeat(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                    k: ti.i32, closed: ti.template(), contact: ti.template()):
+    """k evaluations of the right-hand side at the current state in one launch
+    (benchmarks: the cost of one force evaluation without the launch)."""
+    ti.loop_config(serialize=True)
+    for _ in range(k):
+        n = x.shape[1]
+        load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
+        evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, contact)
