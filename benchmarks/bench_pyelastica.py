@@ -227,24 +227,29 @@ def implicit_seconds_per_unit(n, arch, closed, budget_s):
 
 
 def evaluation_times(ea, arch, slenderness, cfl, n=1600, reps=200):
-    """One right-hand-side evaluation at N = n: taichirod's (edges, velocity
-    projection, elastic forces, tension solve, twist rates; k evaluations in
-    one kernel launch, so no launch cost) against PyElastica's internal forces
-    and torques, and its whole PositionVerlet step (one force evaluation plus
-    the kinematic updates and damping). Best of 3, microseconds."""
+    """One right-hand-side evaluation at N = n: taichirod's (edges, elastic
+    forces, tension solve, twist rates; k evaluations in one kernel launch, so
+    no launch cost), the implicit integrator's lean one and RK4's (which also
+    projects the stage velocity), against PyElastica's internal forces and
+    torques, and its whole PositionVerlet step (one force evaluation plus the
+    kinematic updates and damping). Best of 3, microseconds."""
     from taichirod.integrators import stage as STG
+    from taichirod.runtime import lean_compile
 
     tri = TaichiRod(n, arch)
     sim = tri.sim
     args = (sim.x, sim.v, sim.omega, sim.spin, sim.wv, sim.ws, sim.par, sim.cells)
-    STG.evaluate_repeat(*args, 2, sim.closed, sim.contact)
+    with lean_compile():
+        STG.evaluate_repeat(*args, 2, sim.closed, sim.contact, True)
+    STG.evaluate_repeat(*args, 2, sim.closed, sim.contact, False)
     x, om = tri.initial_state()
     pe = ElasticaRod(ea, x, om, slenderness, cfl)
     block = list(pe.sim.final_systems())[0]
     block.compute_internal_forces_and_torques(np.float64(0.0))
     pe.step(2)
     out = {}
-    for name, fn in (("taichirod", lambda: STG.evaluate_repeat(*args, reps, sim.closed, sim.contact)),
+    for name, fn in (("implicit", lambda: STG.evaluate_repeat(*args, reps, sim.closed, sim.contact, True)),
+                     ("rk4", lambda: STG.evaluate_repeat(*args, reps, sim.closed, sim.contact, False)),
                      ("pe_forces", lambda: [block.compute_internal_forces_and_torques(np.float64(0.0))
                                             for _ in range(reps)]),
                      ("pe_step", lambda: pe.step(reps))):
@@ -438,11 +443,11 @@ def main(argv=None):
     print()
     print("One force evaluation at N = 1600 (µs, best of 3; taichirod's in one kernel launch):")
     print()
-    print("| taichirod right-hand side | PyElastica internal forces + torques | PyElastica PositionVerlet step "
-          "| taichirod speed-up vs forces | vs step |")
-    print("|---:|---:|---:|---:|---:|")
-    print(f"| {ev['taichirod']:.0f} | {ev['pe_forces']:.0f} | {ev['pe_step']:.0f} "
-          f"| {ev['pe_forces'] / ev['taichirod']:.2f}x | {ev['pe_step'] / ev['taichirod']:.2f}x |")
+    print("| taichirod implicit (lean) | taichirod RK4 | PyElastica internal forces + torques "
+          "| PyElastica PositionVerlet step | implicit speed-up vs PyElastica forces | vs its step |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    print(f"| {ev['implicit']:.0f} | {ev['rk4']:.0f} | {ev['pe_forces']:.0f} | {ev['pe_step']:.0f} "
+          f"| {ev['pe_forces'] / ev['implicit']:.2f}x | {ev['pe_step'] / ev['implicit']:.2f}x |")
     cross_check(ea, arch, args.slenderness, args.pe_cfl, closed)
     if not args.no_edge_scan:
         edge_scan(ea, arch, args.slenderness, closed, [r for r in rows if r[0] <= 1024])

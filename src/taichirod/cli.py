@@ -48,12 +48,19 @@ def cmd_check(args) -> int:
     from .runner import output_frames, preflight
     from .simulation import resolve_dt
 
+    from .scene import implicit_dt_max
+    from .simulation import adaptive
+
     scene = _load(args)
     preflight(scene)
     dt = resolve_dt(scene)
     print(scene.to_toml(), end="")
-    print(f"# resolved: h = {scene.h:.6g}, dt = {dt:.6g}, steps = {round(scene.run.t_end / dt)}, "
-          f"frames = {output_frames(scene) + 1}")
+    if adaptive(scene):
+        step = (f"integrator = implicit, dt adaptive from rtol = {scene.run.rtol:g} "
+                f"(first {dt:.3g}, at most {implicit_dt_max(scene):.3g})")
+    else:
+        step = f"integrator = {scene.run.integrator}, dt = {dt:.6g}, steps = {round(scene.run.t_end / dt)}"
+    print(f"# resolved: h = {scene.h:.6g}, {step}, frames = {output_frames(scene) + 1}")
     return 0
 
 

@@ -33,7 +33,8 @@ V_V2 = 14    # stage-2 velocity (projected)
 V_B = 15     # right-hand side → solution of the banded velocity solve
 V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
 V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
-NV = 18
+V_E = 18     # edge vector e_j (lean evaluation)
+NV = 19
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)
@@ -68,7 +69,10 @@ S_WD = 30    # twist system: the same
 S_WL1 = 31
 S_WL2 = 32
 S_WZ = 33    # .. 36
-NS = 37
+S_IL = 37    # 1/l_j (lean evaluation)
+S_TA = 38    # tension matrix, factored once per evaluation: sub-diagonal a_j and 1/pivot (lean)
+S_TIM = 39
+NS = 40
 
 # per-rod parameters
 P_H = 0       # edge length h(t) at the start of the current step
@@ -106,4 +110,7 @@ P_DT_CEIL = 34  # learned stability ceiling (lowered by an energy rejection, rel
 P_E0 = 35       # energy at the start of the attempt
 P_E1 = 36       # energy at its end
 P_ATOL = 37     # absolute floor of the error norm, relative to L (and to the twist scale)
-NP = 38
+P_IH = 38       # 1/h at the stage (lean evaluation)
+P_TA0G = 39     # cyclic tension factorisation: a_0/γ and the Sherman–Morrison denominator (lean)
+P_TDEN = 40
+NP = 41

@@ -109,3 +109,103 @@ def constraint_force(wv: ti.template(), ws: ti.template(), b, i, n, closed: ti.t
         im = (i - 1 + n) % n
         f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
     return f
+
+
+# -- the same matrix factored once and solved many times (the implicit integrator) --------
+#
+# RK4 keeps `solve_rod` (bit-for-bit the paper path). The implicit integrator
+# solves the tension matrix twice per evaluation and once per Newton sweep with
+# the same tangents, so it factors it once (`factor_lean`: sub-diagonal, 1/pivot,
+# Thomas cp, and for a closed rod the Sherman–Morrison vector z) and solves with
+# multiplications only (`solve_lean`). Same algebra as `solve_rod`.
+
+
+@ti.func
+def _next(j, ne, closed: ti.template()):
+    k = j + 1
+    if ti.static(closed):
+        if k >= ne:
+            k -= ne
+    return k
+
+
+@ti.func
+def _inv_mass(ih, i, n, closed: ti.template()):
+    """1/μ_i: 1/h, 2/h at an open rod's end nodes."""
+    m = ih
+    if ti.static(not closed):
+        if i == 0 or i == n - 1:
+            m = 2.0 * ih
+    return m
+
+
+@ti.func
+def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+    """Factor rod b's tension matrix from the unit tangents V_T (1/h in P_IH)."""
+    ih = par[b, L.P_IH]
+    ne = n if ti.static(closed) else n - 1
+    if ti.static(not closed):
+        cp = 0.0
+        a = 0.0
+        for j in range(ne):
+            d = -(_inv_mass(ih, j, n, closed) + _inv_mass(ih, j + 1, n, closed))
+            c = 0.0
+            if j < ne - 1:
+                c = wv[b, j, L.V_T].dot(wv[b, j + 1, L.V_T]) * _inv_mass(ih, j + 1, n, closed)
+            im = 1.0 / (d - a * cp)
+            ws[b, j, L.S_TA] = a
+            ws[b, j, L.S_TIM] = im
+            cp = c * im
+            ws[b, j, L.S_CP] = cp
+            a = c                       # the matrix is symmetric: a_{j+1} = c_j
+    else:
+        c_last = wv[b, ne - 1, L.V_T].dot(wv[b, 0, L.V_T]) * ih     # a_0 = c_{n−1}
+        a0 = c_last
+        d0 = -2.0 * ih
+        gam = -d0
+        cp = 0.0
+        a = a0
+        z = 0.0
+        for j in range(ne):
+            d = -2.0 * ih
+            c = wv[b, j, L.V_T].dot(wv[b, _next(j, ne, closed), L.V_T]) * ih
+            u = 0.0
+            aj = a
+            if j == 0:
+                d = d0 - gam
+                aj = 0.0
+                u = gam
+            if j == ne - 1:
+                d = d - a0 * c_last / gam
+                c = 0.0
+                u = c_last
+            im = 1.0 / (d - aj * cp)
+            ws[b, j, L.S_TA] = aj
+            ws[b, j, L.S_TIM] = im
+            cp = c * im
+            ws[b, j, L.S_CP] = cp
+            z = (u - aj * z) * im
+            ws[b, j, L.S_Z] = z
+            a = c
+        for k in range(1, ne):
+            j = ne - 1 - k
+            ws[b, j, L.S_Z] = ws[b, j, L.S_Z] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_Z]
+        par[b, L.P_TA0G] = a0 / gam
+        par[b, L.P_TDEN] = 1.0 + ws[b, 0, L.S_Z] + a0 / gam * ws[b, ne - 1, L.S_Z]
+
+
+@ti.func
+def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+    """ws[.., S_RHS] → ws[.., S_SOL] with the factors of `factor_lean`."""
+    ne = n if ti.static(closed) else n - 1
+    y = 0.0
+    for j in range(ne):
+        y = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
+        ws[b, j, L.S_SOL] = y
+    for k in range(1, ne):
+        j = ne - 1 - k
+        ws[b, j, L.S_SOL] = ws[b, j, L.S_SOL] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_SOL]
+    if ti.static(closed):
+        fac = (ws[b, 0, L.S_SOL] + par[b, L.P_TA0G] * ws[b, ne - 1, L.S_SOL]) / par[b, L.P_TDEN]
+        for j in range(ne):
+            ws[b, j, L.S_SOL] = ws[b, j, L.S_SOL] - fac * ws[b, j, L.S_Z]

@@ -73,8 +73,8 @@ import taichi as ti
 from .. import banded as BD
 from .. import layout as L
 from ..elastic import reference_twist_change
-from ..tridiagonal import constraint_force, node_mass
-from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges, evaluate_stage, project_stage_velocity, solve_all
+from ..tridiagonal import _inv_mass, constraint_force, node_mass, solve_lean
+from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges_lean, evaluate_stage_lean
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
@@ -100,9 +100,13 @@ def _valid_vertex(v, n, closed: ti.template()):
 
 @ti.func
 def _wrap(i, n, closed: ti.template()):
+    """Index i (one step outside at most) wrapped around a closed rod."""
     j = i
     if ti.static(closed):
-        j = (i + n) % n
+        if j < 0:
+            j += n
+        elif j >= n:
+            j -= n
     return j
 
 
@@ -292,19 +296,27 @@ def exact_total_twist(omega: ti.template(), ws: ti.template(), par: ti.template(
 @ti.func
 def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
     """Stage positions V_XS onto |e_j| = h (Newton steps of the tension matrix),
-    then the stage velocity V_VS onto t_j·(v_{j+1} − v_j) = r h (paper eq. 19)."""
+    then the stage velocity V_VS onto t_j·(v_{j+1} − v_j) = r h (paper eq. 19).
+    Leaves the edges and the factored tension matrix of the projected positions."""
     ne = n if ti.static(closed) else n - 1
     for _ in ti.static(range(NEWTON_SWEEPS)):
-        compute_edges(wv, ws, b0, b1, n, closed)
+        compute_edges_lean(wv, ws, par, b0, b1, n, closed)
         for b, j in ti.ndrange((b0, b1), ne):
             h = par[b, L.P_H]
             le = ws[b, j, L.S_L]
-            ws[b, j, L.S_RHS] = (h * h - le * le) / (2.0 * le)
-        solve_all(wv, ws, par, b0, b1, n, 0.0, closed)
+            ws[b, j, L.S_RHS] = 0.5 * (h * h - le * le) * ws[b, j, L.S_IL]
+        for b in range(b0, b1):
+            solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
-            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(par[b, L.P_H], i, n, closed)
-    compute_edges(wv, ws, b0, b1, n, closed)
-    project_stage_velocity(wv, ws, par, b0, b1, n, 0.0, closed)
+            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed)
+    for b, j in ti.ndrange((b0, b1), ne):
+        dv = wv[b, _wrap(j + 1, n, closed), L.V_VS] - wv[b, j, L.V_VS]
+        ws[b, j, L.S_RHS] = par[b, L.P_R] * par[b, L.P_H] - wv[b, j, L.V_T].dot(dv)
+    for b in range(b0, b1):
+        solve_lean(ws, par, b, n, closed)
+    for b, i in ti.ndrange((b0, b1), n):
+        wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
 
 
 # -- one attempted step -------------------------------------------------------------------
@@ -440,7 +452,7 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     for b, i in ti.ndrange((b0, b1), n):
         if s == 1:
             ws[b, i, L.S_M2] = ws[b, i, L.S_MS]
-    evaluate_stage(wv, ws, par, cells, b0, b1, n, 0.0, closed, contact)
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, contact)
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
     for b, i in ti.ndrange((b0, b1), n):
         dt = par[b, L.P_DT_TRY]

@@ -25,7 +25,7 @@ import taichi as ti
 from .. import contact as C
 from .. import layout as L
 from ..elastic import geometric_twist_rate, vertex_gradients
-from ..tridiagonal import constraint_force, node_mass, solve_rod
+from ..tridiagonal import _inv_mass, constraint_force, factor_lean, node_mass, solve_lean, solve_rod
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -158,6 +158,148 @@ def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cel
     twist_rates(ws, par, b0, b1, n, cdt, closed)
 
 
+# -- the lean evaluation (the implicit integrator) ----------------------------------
+#
+# The same right-hand side as `evaluate_stage`, arranged for speed: inverse
+# lengths and 1/h computed once and multiplied, no integer modulo for the
+# ring's neighbours, the tension matrix factored once per evaluation
+# (`factor_lean`) and the edge-gradient scatter fused into the node loop.
+# The implicit integrator projects every stage's velocity itself, so the
+# velocity projection here is skipped. RK4 keeps `evaluate_stage`, bit-for-bit.
+
+
+@ti.func
+def _nb(i, n, d, closed: ti.template()):
+    """i + d (d = ±1) along the rod, wrapped on a closed rod."""
+    k = i + d
+    if ti.static(closed):
+        if k < 0:
+            k += n
+        elif k >= n:
+            k -= n
+    return k
+
+
+@ti.func
+def compute_edges_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    """e_j, l_j, 1/l_j, t_j; 1/h per rod; the tension matrix factored."""
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange((b0, b1), ne):
+        e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
+        le = e.norm()
+        il = 1.0 / le
+        wv[b, j, L.V_E] = e
+        ws[b, j, L.S_L] = le
+        ws[b, j, L.S_IL] = il
+        wv[b, j, L.V_T] = e * il
+    for b in range(b0, b1):
+        par[b, L.P_IH] = 1.0 / par[b, L.P_H]
+        factor_lean(wv, ws, par, b, n, closed)
+
+
+@ti.func
+def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    """`elastic_forces` with the inverse lengths and the fused scatter."""
+    ne = n if ti.static(closed) else n - 1
+    for b, i in ti.ndrange((b0, b1), n):
+        g0 = ti.Vector([0.0, 0.0, 0.0])
+        g1 = ti.Vector([0.0, 0.0, 0.0])
+        geo = 0.0
+        if ti.static(closed) or (i > 0 and i < n - 1):
+            im = _nb(i, n, -1, closed)
+            ip = _nb(i, n, 1, closed)
+            ih = par[b, L.P_IH]
+            e0 = wv[b, im, L.V_E]
+            e1 = wv[b, i, L.V_E]
+            l0 = ws[b, im, L.S_L]
+            l1 = ws[b, i, L.S_L]
+            il0 = ws[b, im, L.S_IL]
+            il1 = ws[b, i, L.S_IL]
+            iden = 1.0 / (l0 * l1 + e0.dot(e1))
+            kb = 2.0 * iden * e0.cross(e1)
+            k2 = kb.dot(kb)
+            sc = par[b, L.P_GINV] * ih * iden
+            g0 = sc * (2.0 * e1.cross(kb) - k2 * ((l1 * il0) * e0 + e1))
+            g1 = sc * (2.0 * kb.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
+            half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
+            g0 += (half * il0) * kb
+            g1 += (half * il1) * kb
+            de0 = wv[b, i, L.V_VS] - wv[b, im, L.V_VS]
+            de1 = wv[b, ip, L.V_VS] - wv[b, i, L.V_VS]
+            geo = 0.5 * ih * (il0 * kb.dot(de0) + il1 * kb.dot(de1))
+        wv[b, i, L.V_G0] = g0
+        wv[b, i, L.V_G1] = g1
+        ws[b, i, L.S_GEO] = geo
+    for b, i in ti.ndrange((b0, b1), n):
+        f = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(closed) or i < ne:          # edge i: G1 of vertex i, G0 of vertex i+1
+            f += wv[b, i, L.V_G1] + wv[b, _nb(i, n, 1, closed), L.V_G0]
+        if ti.static(closed) or i > 0:           # edge i−1
+            f -= wv[b, _nb(i, n, -1, closed), L.V_G1] + wv[b, i, L.V_G0]
+        mu = 1.0 / _inv_mass(par[b, L.P_IH], i, n, closed)
+        wv[b, i, L.V_Q] = f - par[b, L.P_ETA1] * mu * wv[b, i, L.V_VS]
+
+
+@ti.func
+def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
+                                  closed: ti.template()):
+    """`tension_and_acceleration` with the factored matrix."""
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange((b0, b1), ne):
+        ih = par[b, L.P_IH]
+        r = par[b, L.P_R]
+        jp = _nb(j, n, 1, closed)
+        t = wv[b, j, L.V_T]
+        de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
+        dperp = de - de.dot(t) * t
+        g = r * r * par[b, L.P_H] - dperp.dot(dperp) * ws[b, j, L.S_IL]
+        dq = wv[b, jp, L.V_Q] * _inv_mass(ih, jp, n, closed) - wv[b, j, L.V_Q] * _inv_mass(ih, j, n, closed)
+        ws[b, j, L.S_RHS] = g - t.dot(dq)
+    for b in range(b0, b1):
+        solve_lean(ws, par, b, n, closed)
+    for b, i in ti.ndrange((b0, b1), n):
+        ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
+        f = wv[b, i, L.V_Q]
+        if ti.static(closed) or i < ne:
+            f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
+        if ti.static(closed) or i > 0:
+            im = _nb(i, n, -1, closed)
+            f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+        wv[b, i, L.V_KV] = f * _inv_mass(par[b, L.P_IH], i, n, closed)
+        wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
+
+
+@ti.func
+def twist_rates_lean(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange((b0, b1), n):
+        ih = par[b, L.P_IH]
+        km = 0.0
+        if ti.static(closed) or j < ne:
+            km = (ws[b, _nb(j, n, 1, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
+        ws[b, j, L.S_KM] = km
+        kw = 0.0
+        if ti.static(closed) or (j > 0 and j < n - 1):
+            kw = ((ws[b, j, L.S_MS] - ws[b, _nb(j, n, -1, closed), L.S_MS]) * ih + ws[b, j, L.S_GEO]
+                  - par[b, L.P_R] * ws[b, j, L.S_WS])
+        ws[b, j, L.S_KW] = kw
+
+
+@ti.func
+def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n,
+                        closed: ti.template(), contact: ti.template()):
+    """The stage derivatives like `evaluate_stage` at h = P_H, for a stage
+    velocity that is already on the constraint (it is not projected again)."""
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed)
+    elastic_forces_lean(wv, ws, par, b0, b1, n, closed)
+    if ti.static(contact):
+        C.contact_forces(wv, ws, par, cells, b0, b1, n, closed)
+        for b, i in ti.ndrange((b0, b1), n):
+            wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
+    tension_and_acceleration_lean(wv, ws, par, b0, b1, n, closed)
+    twist_rates_lean(ws, par, b0, b1, n, closed)
+
+
 @ti.func
 def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1, n, cdt, first):
     for b, i in ti.ndrange((b0, b1), n):
@@ -231,11 +373,15 @@ def project(x: VEC2, v: VEC2, omega: SCA2, wv: VEC3, ws: SCA3, par: SCA2, iterat
 
 @ti.kernel
 def evaluate_repeat(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                    k: ti.i32, closed: ti.template(), contact: ti.template()):
+                    k: ti.i32, closed: ti.template(), contact: ti.template(), lean: ti.template()):
     """k evaluations of the right-hand side at the current state in one launch
-    (benchmarks: the cost of one force evaluation without the launch)."""
+    (benchmarks: the cost of one force evaluation without the launch; `lean`:
+    the implicit integrator's)."""
     ti.loop_config(serialize=True)
     for _ in range(k):
         n = x.shape[1]
         load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
-        evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, contact)
+        if ti.static(lean):
+            evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, contact)
+        else:
+            evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, contact)
