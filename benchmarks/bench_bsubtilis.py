@@ -6,8 +6,9 @@ Drives `Simulation` directly (no output files), one output interval at a
 time, and prints per segment between regrids: node count, steps, wall time
 and microseconds per step and per node-step; then the total, and the
 diagnostics at the end (Tw, Wr, contact energy, min_distance / 2a).
-Measured on the 2-core development machine: 47 s of stepping for t = 0..70 at N0 = 33
-(N = 33, 65, 129, 257: 73, 159, 371, 1035 µs per step; contact makes the last the costliest).
+Measured on the 2-core development machine with --integrator rk4: 47 s of stepping for
+t = 0..70 at N0 = 33 (N = 33, 65, 129, 257: 73, 159, 371, 1035 µs per step; contact makes
+the last the costliest); the implicit integrator (the scene's): about 6 s.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default=str(ROOT / "scenes" / "bsubtilis.toml"))
     ap.add_argument("--t-end", type=float, default=None, help="override run.t_end")
     ap.add_argument("--nodes", type=int, default=None, help="override rod.nodes (initial N)")
+    ap.add_argument("--integrator", default=None, help="override run.integrator (implicit | rk4)")
     args = ap.parse_args(argv)
 
     import taichirod as tr
@@ -36,6 +38,8 @@ def main(argv=None) -> int:
         over["run.t_end"] = args.t_end
     if args.nodes is not None:
         over["rod.nodes"] = args.nodes
+    if args.integrator is not None:
+        over["run.integrator"] = args.integrator
     sc = tr.load_scene(args.scene, over)
     print(f"# {platform.processor() or platform.machine()}, python {platform.python_version()}; "
           f"scene {args.scene} N0 = {sc.rod.nodes}, r = {sc.growth.rate}, t_end = {sc.run.t_end}")

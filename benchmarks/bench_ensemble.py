@@ -22,9 +22,11 @@ def main():
     ap.add_argument("--nodes", type=int, default=64)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--arch", default="cpu")
+    ap.add_argument("--integrator", default="implicit", help="implicit (steps = attempts) | rk4")
     args = ap.parse_args()
     arch = init_taichi(args.arch)
-    base = tr.scene_from_dict({"rod": {"nodes": args.nodes, "perturbation": 1e-3}, "twist": {"total": 1.5}})
+    base = tr.scene_from_dict({"rod": {"nodes": args.nodes, "perturbation": 1e-3}, "twist": {"total": 1.5},
+                               "run": {"integrator": args.integrator}})
     tws = [1.0 + 1.5 * k / max(1, args.rods - 1) for k in range(args.rods)]
     ens = tr.Ensemble.sweep(base, "twist.total", tws, arch=arch)
     sims = [tr.Simulation(sc, arch=arch) for sc in ens.scenes]

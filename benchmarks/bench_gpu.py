@@ -78,7 +78,7 @@ def throughput(arch, rods, nodes, integrator, parallel, quick, **run):
             t0, s0 = ens.t, ens.nsteps
             w = time.perf_counter()
             if adaptive:
-                ens.advance_to(ens.t + (0.2 if quick else 1.0))
+                ens.advance_to(ens.t + (0.05 if quick else 0.25))
             else:
                 ens.step(3 if quick else 10)
             w = time.perf_counter() - w

@@ -106,7 +106,7 @@ not_float = st.one_of(st.text(max_size=8), st.booleans(), st.lists(scalars, max_
                       st.dictionaries(st.text(min_size=1, max_size=4), scalars, min_size=1, max_size=2),
                       st.datetimes(min_value=dt.datetime(1900, 1, 1), max_value=dt.datetime(2100, 1, 1)))
 WRONG = {
-    "int": st.one_of(not_float, st.floats(allow_nan=False, allow_infinity=False).filter(lambda v: not v.is_integer())),
+    "int": st.one_of(not_float, st.floats(allow_nan=False, allow_infinity=False)),
     "float": not_float,
     "float_or_auto": not_float.filter(lambda v: v != "auto"),
     "str": st.one_of(st.integers(), st.floats(allow_nan=False), st.booleans(), st.lists(scalars, max_size=2)),
@@ -292,15 +292,18 @@ def squash(s: str) -> str:
 
 
 def assert_one_line_naming(code, out, err, expected, path: Path):
+    """Exit code 2, no traceback, one line per problem (at most one per broken
+    key), each naming one of the keys broken (or the file)."""
     assert code == 2, (code, out, err)
     assert "Traceback" not in out + err
     lines = err.splitlines()
-    assert len(lines) == 1, err
-    msg = lines[0]
     if expected is FILE:
-        assert msg.startswith("taichirod: scene error: ")
-        assert str(path) in msg, msg
-    else:
+        assert len(lines) == 1, err
+        assert lines[0].startswith("taichirod: scene error: ")
+        assert str(path) in lines[0], lines[0]
+        return
+    assert 1 <= len(lines) <= len(expected), (err, expected)
+    for msg in lines:
         assert any(squash(msg).startswith(squash(f"taichirod: scene error: {k}:")) for k in expected), (msg, expected)
 
 
@@ -421,7 +424,7 @@ def test_check_never_crashes(doc, tmp_path_factory, capsys):
         code2, _, err2 = call(capsys, ["check", str(path)])
         assert code2 == 0, err2
     else:
-        assert len(err.splitlines()) == 1 and err.startswith("taichirod: ")
+        assert err.splitlines() and all(line.startswith("taichirod: ") for line in err.splitlines())
 
 
 # -- a handful through a real process -------------------------------------------------------
@@ -574,3 +577,36 @@ def test_check_prints_a_scene_that_reloads(tmp_path, capsys):
     code, out2, err = call(capsys, ["check", str(again)])
     assert code == 0, err
     assert out2 == out
+
+
+def test_every_scene_error_is_reported(tmp_path, capsys):
+    # Two broken keys: both are named, one line each, exit code 2, no traceback.
+    path = tmp_path / "two.toml"
+    path.write_text("[rod]\nnodes = -5\n[material]\ngamma = -1.0\n")
+    code, out, err = call(capsys, ["check", str(path)])
+    assert code == 2 and out == "" and "Traceback" not in err
+    lines = err.splitlines()
+    assert len(lines) == 2, err
+    assert lines[0].startswith("taichirod: scene error: rod.nodes:")
+    assert lines[1].startswith("taichirod: scene error: material.gamma:")
+
+
+def test_integer_keys_take_integers_only(tmp_path, capsys):
+    # nodes = 64.0 is refused like 64.5: an integer key takes a TOML integer.
+    for text in ("64.0", "64.5"):
+        path = tmp_path / "f.toml"
+        path.write_text(f"[rod]\nnodes = {text}\n")
+        code, _, err = call(capsys, ["check", str(path)])
+        assert code == 2 and err.strip() == f"taichirod: scene error: rod.nodes: expected an integer, got {text}"
+
+
+def test_progress_bar_says_compiling_until_the_first_chunk(tmp_path, capsys):
+    # The first kernel launch compiles (or loads) the kernels: the bar says so
+    # instead of an ETA from that launch, then shows the time and the step, and
+    # ends at the end time.
+    path = tmp_path / "ring.toml"
+    path.write_text('[rod]\nnodes = 16\n[twist]\ntotal = 1.0\n[run]\nt_end = 2.0\noutput_interval = 0.5\n')
+    code, _, err = call(capsys, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert code == 0, err
+    assert "compiling kernels" in err
+    assert "dt=" in err and "t=2/2" in err

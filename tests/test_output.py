@@ -82,7 +82,10 @@ def test_misspelled_key_suggests_the_nearest_valid_key(tmp_path, capsys):
     bad.write_text("[rod]\nnode = 32\n[materail]\ngamma = 1.0\n")
     assert main(["check", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "materail" in err and "did you mean 'material'?" in err, err
+    lines = err.splitlines()          # both misspellings, one line each
+    assert len(lines) == 2, err
+    assert "materail" in lines[0] and "did you mean 'material'?" in lines[0], err
+    assert "rod.node" in lines[1] and "did you mean 'nodes'?" in lines[1], err
     bad.write_text("[rod]\nnode = 32\n")
     assert main(["check", str(bad)]) == 2
     err = capsys.readouterr().err.strip()

@@ -188,7 +188,8 @@ def main(argv=None) -> int:
     except SystemExit as exc:             # --help / --version
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except SceneError as exc:
-        print(f"taichirod: scene error: {_one_line(exc)}", file=sys.stderr)
+        for err in exc.errors:            # every problem of the scene, one line each
+            print(f"taichirod: scene error: {_one_line(err)}", file=sys.stderr)
         return exc.exit_code
     except UserError as exc:
         print(f"taichirod: error: {_one_line(exc)}", file=sys.stderr)

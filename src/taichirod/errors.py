@@ -17,7 +17,22 @@ class SceneError(UserError):
 
     def __init__(self, key: str, message: str):
         self.key = key
+        self.errors = [self]
         super().__init__(f"{key}: {message}" if key else message)
+
+    @classmethod
+    def combine(cls, errors: list["SceneError"]) -> "SceneError":
+        """One error reporting several: `errors` holds them all, the message has
+        one line each, `key` is the first one's."""
+        if len(errors) == 1:
+            return errors[0]
+        exc = cls(errors[0].key, "")
+        exc.errors = list(errors)
+        exc.args = ("\n".join(str(e) for e in errors),)
+        return exc
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
 
 
 class BlowUpError(RuntimeError):

@@ -129,9 +129,7 @@ def _coerce(path: str, spec: Key, value: Any) -> Any:
         value = float(value)
         if not math.isfinite(value):
             raise SceneError(path, f"expected a finite number, got {value!r}")
-    elif kind == "int":
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
+    elif kind == "int":             # integers only: 64.0 is refused like 64.5 (say 64)
         if isinstance(value, bool) or not isinstance(value, int):
             raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
     elif kind == "str":
@@ -261,13 +259,17 @@ def _apply_overrides(raw: dict, overrides: dict) -> None:
 
 
 def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
-    """Validate a raw (parsed TOML) dict into a frozen Scene."""
+    """Validate a raw (parsed TOML) dict into a frozen Scene. Every problem is
+    reported (`SceneError.errors`): first all keys on their own (unknown keys,
+    wrong types, values out of range), then, if those are fine, the rules
+    between keys."""
     if not isinstance(raw, dict):
         raise SceneError("", "expected a TOML table at the top level")
+    problems: list[SceneError] = []
     sections = [s for s in SCHEMA if s]
     for k in raw:
         if k not in SCHEMA[""] and k not in SCHEMA:
-            raise SceneError(k, "unknown key" + _suggest(k, sections + list(SCHEMA[""])))
+            problems.append(SceneError(k, "unknown key" + _suggest(k, sections + list(SCHEMA[""]))))
     resolved: dict[str, dict] = {}
     for sec in SCHEMA:
         if sec == "":
@@ -275,68 +277,84 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
         else:
             table = raw.get(sec, {})
             if not isinstance(table, dict):
-                raise SceneError(sec, f"expected a table [{sec}], got {table!r}")
+                problems.append(SceneError(sec, f"expected a table [{sec}], got {table!r}"))
+                table = {}
         out = {}
         for k in table:
             if k not in SCHEMA[sec]:
                 p = f"{sec}.{k}" if sec else k
-                raise SceneError(p, "unknown key" + _suggest(k, SCHEMA[sec]))
+                problems.append(SceneError(p, "unknown key" + _suggest(k, SCHEMA[sec])))
         for k, spec in SCHEMA[sec].items():
             p = f"{sec}.{k}" if sec else k
-            out[k] = _coerce(p, spec, table[k]) if k in table else spec.default
+            out[k] = spec.default
+            if k in table:
+                try:
+                    out[k] = _coerce(p, spec, table[k])
+                except SceneError as exc:
+                    problems.append(exc)
         resolved[sec] = out
+    if problems:
+        raise SceneError.combine(problems)
+    scene = _resolve(resolved, raw, name, source, problems)
+    if problems:
+        raise SceneError.combine(problems)
+    return scene
+
+
+def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list) -> Scene | None:
+    """Topology-dependent defaults and the rules between keys (each broken rule
+    is appended to `problems`)."""
+    def bad(key, message):
+        problems.append(SceneError(key, message))
 
     scene_name = resolved[""]["name"] or name
     rod = resolved["rod"]
     closed = rod["topology"] == "closed"
-    # topology-dependent defaults and consistency checks
     if rod["shape"] is None:
         rod["shape"] = "circle" if closed else "line"
     if closed and rod["shape"] != "circle":
-        raise SceneError("rod.shape", f"expected 'circle' for a closed rod, got {rod['shape']!r}")
+        bad("rod.shape", f"expected 'circle' for a closed rod, got {rod['shape']!r}")
     if not closed and rod["shape"] == "circle":
-        raise SceneError("rod.shape", "expected 'line' or 'arc' for an open rod, got 'circle'")
+        bad("rod.shape", "expected 'line' or 'arc' for an open rod, got 'circle'")
     rod_tbl = raw.get("rod", {})
     if closed and "arc_angle" in rod_tbl:
-        raise SceneError("rod.arc_angle", "only applies to an open rod with shape 'arc'")
+        bad("rod.arc_angle", "only applies to an open rod with shape 'arc'")
     if not closed and rod["arc_angle"] is None:
         rod["arc_angle"] = 1.0
     if rod["perturbation_center"] > rod["length"]:
-        raise SceneError("rod.perturbation_center",
-                         f"expected an arclength in [0, rod.length = {rod['length']}], got {rod['perturbation_center']}")
+        bad("rod.perturbation_center",
+            f"expected an arclength in [0, rod.length = {rod['length']}], got {rod['perturbation_center']}")
     tw = resolved["twist"]
     if tw["total"] is None and closed:
         tw["total"] = 0.0
 
     run = resolved["run"]
     if run["output_interval"] > run["t_end"]:
-        raise SceneError("run.output_interval",
-                         f"expected a value <= run.t_end = {run['t_end']}, got {run['output_interval']}")
+        bad("run.output_interval", f"expected a value <= run.t_end = {run['t_end']}, got {run['output_interval']}")
     scene = Scene(
         name=scene_name,
         **{sec: Section(tuple(resolved[sec].items())) for sec in SCHEMA if sec},
         source=source,
     )
     if scene.contact.radius != AUTO and not (1e-6 * rod["length"] <= scene.contact.radius <= 0.25 * rod["length"]):
-        raise SceneError("contact.radius", f"expected a radius between 1e-6·L and L/4 (L = rod.length = "
-                                           f"{rod['length']:g}), got {scene.contact.radius!r}")
-    if scene.contact.enabled:
+        bad("contact.radius", f"expected a radius between 1e-6·L and L/4 (L = rod.length = "
+                              f"{rod['length']:g}), got {scene.contact.radius!r}")
+    elif scene.contact.enabled:
         excl = scene.contact_exclusion_nodes
         room = scene.rod.nodes // 2 if closed else scene.rod.nodes - 1
         if excl >= room - 1:
-            raise SceneError("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
-                                          f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
+            bad("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
+                             f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
     if run["integrator"] == "implicit" and closed and rod["nodes"] < IMPLICIT_MIN_CLOSED_NODES:
-        raise SceneError("rod.nodes", f"expected at least {IMPLICIT_MIN_CLOSED_NODES} nodes for a closed rod with "
-                                      f"run.integrator = \"implicit\" (or use \"rk4\"), got {rod['nodes']}")
-    if run["dt"] != AUTO and not run["allow_unstable_dt"]:
+        bad("rod.nodes", f"expected at least {IMPLICIT_MIN_CLOSED_NODES} nodes for a closed rod with "
+                         f"run.integrator = \"implicit\" (or use \"rk4\"), got {rod['nodes']}")
+    if run["dt"] != AUTO and not run["allow_unstable_dt"] and not problems:
         limit = stability_limit(scene)
         if run["dt"] > limit:
             what = (f"h = {scene.h:.3g}, Γ = {scene.material.gamma:g}" if run["integrator"] == "rk4"
                     else f"explicit contact, radius {scene.contact_radius:.3g}")
-            raise SceneError("run.dt", f"expected a step at most the stability limit {limit:.3g} "
-                                       f"({what}), got {run['dt']}; "
-                                       f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
+            bad("run.dt", f"expected a step at most the stability limit {limit:.3g} ({what}), got {run['dt']}; "
+                          f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
     return scene
 
 
