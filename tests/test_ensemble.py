@@ -103,8 +103,10 @@ def test_parallel_kernels_match_serial(raw, integrator, monkeypatch):
     parallel.step(400)
     assert parallel.n == serial.n
     a, b = serial.snapshot(), parallel.snapshot()
-    for key in ("x", "v", "omega", "spin", "tension"):
-        assert np.max(np.abs(a[key] - b[key])) <= 1e-13 * (1.0 + np.max(np.abs(a[key]))), key
+    # the same arithmetic, compiled in other loop nests: equal to round-off (the parallel loops may
+    # contract multiply-adds differently); the tension, which stiff contact amplifies, to 1e-10
+    for key, tol in (("x", 1e-12), ("v", 1e-12), ("omega", 1e-12), ("spin", 1e-12), ("tension", 1e-10)):
+        assert np.max(np.abs(a[key] - b[key])) <= tol * (1.0 + np.max(np.abs(a[key]))), key
 
 
 def test_kernels_compile_once_not_per_simulation():

@@ -1,4 +1,4 @@
-"""Command line: `taichirod run|check ...` (also `python -m taichirod`).
+"""Command line: `taichirod run|check|plot|render|sweep ...` (also `python -m taichirod`).
 
 Exit codes: 0 success, 2 user error (bad scene, bad arguments, an output
 folder that would be overwritten: one line on stderr, no traceback), 3 the
@@ -174,8 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # modules with a `register(subparsers)` adding their subcommand(s); each
-# subcommand sets `func(args) -> int` like the ones above.
-EXTRA_COMMANDS = ("plots", "render")
+# subcommand sets `func(args) -> int` like the ones above. `sweep` (parameter
+# sweeps on Dask) imports Dask only when it runs.
+EXTRA_COMMANDS = ("plots", "render", "sweep")
 
 
 def main(argv=None) -> int:

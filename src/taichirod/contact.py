@@ -133,8 +133,10 @@ def pair_term(wv: ti.template(), par: ti.template(), b, i, j, n, closed: ti.temp
 
 @ti.func
 def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.template(), b, i, n,
-                        closed: ti.template()):
-    """(force, half pair energy, pair count, Σ j) of node i from its hash neighbours."""
+                        closed: ti.template(), track: ti.template() = False):
+    """(force, half pair energy, pair count, Σ j, closest interacting neighbour's
+    distance) of node i from its hash neighbours; the distance only with
+    `track` (else 1e300: the paper's path computes nothing more)."""
     m = table_size(n)
     base_list = m + 1
     base_cell = m + 1 + n
@@ -143,6 +145,7 @@ def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.templat
     en = 0.0
     count = 0
     jsum = 0
+    dmin = 1e300
     for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
         c = ci + ti.Vector([dx, dy, dz])
         k = bucket_of(c, m)
@@ -156,7 +159,10 @@ def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.templat
                 en += 0.5 * de
                 count += hit
                 jsum += hit * j
-    return f, en, count, jsum
+                if ti.static(track):
+                    if hit > 0:
+                        dmin = ti.min(dmin, (wv[b, i, L.V_XS] - wv[b, j, L.V_XS]).norm())
+    return f, en, count, jsum, dmin
 
 
 @ti.func
@@ -177,13 +183,23 @@ def brute_node_contact(wv: ti.template(), par: ti.template(), b, i, n, closed: t
 
 @ti.func
 def contact_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n,
-                   closed: ti.template()):
-    """Contact force on every node from the stage positions (slot V_FC)."""
+                   closed: ti.template(), track: ti.template() = False):
+    """Contact force on every node from the stage positions (slot V_FC). With
+    `track`, par[b, P_UMIN] = the closest interacting pair's distance / 2a
+    (inf when no pair is within the cutoff): the implicit step's contact limit."""
     build_hash(wv, par, cells, b0, b1, n)
     for b, i in ti.ndrange((b0, b1), n):
-        f, en, _c, _s = hashed_node_contact(wv, par, cells, b, i, n, closed)
+        f, en, _c, _s, dmin = hashed_node_contact(wv, par, cells, b, i, n, closed, track)
+        if ti.static(track):
+            ws[b, i, L.S_UMIN] = dmin
         wv[b, i, L.V_FC] = f
         ws[b, i, L.S_DEN] = en
+    if ti.static(track):
+        for b in range(b0, b1):
+            dmin = 1e300
+            for i in range(n):
+                dmin = ti.min(dmin, ws[b, i, L.S_UMIN])
+            par[b, L.P_UMIN] = dmin / (2.0 * par[b, L.P_CRAD])
 
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
@@ -209,7 +225,7 @@ def contact_probe(x: VEC2, wv: VEC3, par: SCA2, cells: INT2, force: VEC2, energy
         c = 0
         s = 0
         if use_hash:
-            f, en, c, s = hashed_node_contact(wv, par, cells, b, i, n, closed)
+            f, en, c, s, _d = hashed_node_contact(wv, par, cells, b, i, n, closed)
         else:
             f, en, c, s = brute_node_contact(wv, par, b, i, n, closed)
         force[b, i] = f

@@ -6,7 +6,9 @@ energy whose gradient the Taichi kernels compute (the tests compare them).
 Columns (names fixed: tools read them):
 t, Tw, Wr, Lk, energy, kinetic, spin, bending, twist, length, edge_error,
 max_tension, contact_energy, min_distance, dt (the step in use), steps
-(steps taken so far), rejected (attempts the adaptive step control rejected).
+(steps taken so far), rejected (attempts the adaptive step control rejected),
+t_s, length_m (physical time in s and contour length in m of a scene in
+physical units, NaN otherwise).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 from .writhe import writhe
 
 COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
-           "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected")
+           "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected", "t_s", "length_m")
 
 
 def edges(x: np.ndarray, closed: bool) -> np.ndarray:
@@ -89,8 +91,10 @@ def curvature(x, closed) -> np.ndarray:
     return kb / vor
 
 
-def compute(snap: dict, gamma: float, omega0: float, closed: bool) -> dict:
-    """All diagnostics columns of a snapshot (see `Simulation.snapshot`)."""
+def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: bool = False, units=None) -> dict:
+    """All diagnostics columns of a snapshot (see `Simulation.snapshot`).
+    Overdamped rods have no kinetic or spin energy (0); `units` (a
+    `units.Units`) fills the physical columns (NaN without)."""
     x, v, omega, spin = snap["x"], snap["v"], snap["omega"], snap["spin"]
     h = snap["h"]
     le = np.linalg.norm(edges(x, closed), axis=1)
@@ -98,8 +102,8 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool) -> dict:
     d["Tw"] = total_twist(omega, h, closed)
     d["Wr"] = writhe(x, closed=closed)
     d["Lk"] = d["Tw"] + d["Wr"]
-    d["kinetic"] = kinetic_energy(v, h, closed)
-    d["spin"] = spin_energy(spin, h)
+    d["kinetic"] = 0.0 if overdamped else kinetic_energy(v, h, closed)
+    d["spin"] = 0.0 if overdamped else spin_energy(spin, h)
     d["bending"] = bending_energy(x, h, gamma, closed)
     d["twist"] = twist_energy(omega, h, omega0, closed)
     d["contact_energy"] = float(snap.get("contact_energy", 0.0))
@@ -112,4 +116,6 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool) -> dict:
     d["dt"] = float(snap.get("dt", math.nan))
     d["steps"] = int(snap.get("steps", 0))
     d["rejected"] = int(snap.get("rejected", 0))
+    d["t_s"] = d["t"] * units.time_s if units is not None else math.nan
+    d["length_m"] = d["length"] * units.length_m if units is not None else math.nan
     return {k: d[k] for k in COLUMNS}

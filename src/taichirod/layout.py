@@ -13,6 +13,13 @@ once per `Simulation`:
 - ``par``: f64 (B, NP) per-rod parameters below.
 """
 
+# compile-time features of a kernel (`feats`, a bitmask chosen once per batch):
+# the paper's path has none but contact, so RK4 compiles to what it always was
+F_CONTACT = 1      # r⁻¹⁰ self-contact
+F_ANISO = 2        # resistive-force drag, ζ∥ ≠ ζ⊥
+F_BODY = 4         # uniform body force
+F_OVERDAMPED = 8   # no inertia: velocity = mobility × force
+
 # vec3 work slots
 V_XS = 0     # stage position (nodes)
 V_VS = 1     # stage velocity, projected (nodes)
@@ -72,7 +79,8 @@ S_WZ = 33    # .. 36
 S_IL = 37    # 1/l_j (lean evaluation)
 S_TA = 38    # tension matrix, factored once per evaluation: sub-diagonal a_j and 1/pivot (lean)
 S_TIM = 39
-NS = 40
+S_UMIN = 40   # closest interacting contact neighbour of each node (lean evaluation)
+NS = 41
 
 # per-rod parameters
 P_H = 0       # edge length h(t) at the start of the current step
@@ -113,4 +121,14 @@ P_ATOL = 37     # absolute floor of the error norm, relative to L (and to the tw
 P_IH = 38       # 1/h at the stage (lean evaluation)
 P_TA0G = 39     # cyclic tension factorisation: a_0/γ and the Sherman–Morrison denominator (lean)
 P_TDEN = 40
-NP = 41
+P_TRATIO = 41   # ζ∥/ζ⊥ (resistive-force drag; 1: isotropic)
+P_ZROT = 42     # overdamped: rotational drag per length ζ_r
+P_FX = 43       # body force per unit length (F_BODY)
+P_FY = 44
+P_FZ = 45
+P_EDROP = 46    # energy the last accepted step dissipated (the energy check's allowance)
+P_UMIN = 47     # closest contact pair / 2a at the last evaluation (inf: none within the cutoff)
+P_DT_CONTACT = 48   # contact step limit at u = 1 (implicit), scaled by u_min^P_CONTACT_P
+P_CONTACT_P = 49
+P_ERISE = 50    # relative energy rise that rejects an attempt (round-off and projection noise)
+NP = 51

@@ -1,4 +1,5 @@
-"""`taichirod plot OUT`: matplotlib (Agg) figures of a run, from its output folder alone.
+"""`taichirod plot OUT`: matplotlib (Agg) figures of a run, from its output folder alone
+(and of a sweep, from its sweep folder: `plot_sweep`).
 
 Writes, inside OUT:
 
@@ -222,10 +223,120 @@ def make_plots(out, dpi: int = 120) -> list[Path]:
     return written
 
 
+# --------------------------------------------------------------------------- sweeps
+SWEEP_DEFAULT_COLUMNS = ("Wr", "Tw", "Lk", "energy")
+
+
+def _numeric(vals) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
+
+
+def _axis(vals):
+    """Positions and tick labels of one varied key's values (numbers: themselves, sorted;
+    anything else: categories in order of appearance)."""
+    uniq = list(dict.fromkeys(vals))
+    if _numeric(uniq):
+        uniq = sorted(uniq)
+        return uniq, {v: float(v) for v in uniq}, None
+    return uniq, {v: float(i) for i, v in enumerate(uniq)}, [str(v) for v in uniq]
+
+
+def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Path:
+    """A sweep's `column` (sweep.csv: a diagnostic's final value, or `<col>_min`/`_max`)
+    against the varied key (one key: a curve), or as a map over two keys (a
+    product sweep: a grid; a zipped one: coloured points). Cases that did not
+    finish (blown up, failed, pending) are marked with red crosses."""
+    from .sweep import read_sweep_toml, read_table
+
+    out = Path(out)
+    keys = list(read_sweep_toml(out).get("sweep", {}).get("keys", []))
+    zipped = bool(read_sweep_toml(out).get("sweep", {}).get("zip", False))
+    rows = read_table(out)
+    if not rows:
+        raise UserError(f"{out / 'sweep.csv'}: no cases")
+    if column not in rows[0]:
+        diag = [c[:-4] for c in rows[0] if c.endswith("_min")]
+        raise UserError(f"--column {column!r}: not a column of {out / 'sweep.csv'} (a diagnostic's final value: "
+                        f"{', '.join(diag[:6])}, ...; or <column>_min / _max)")
+    if len(keys) not in (1, 2) or any(k not in rows[0] for k in keys):
+        raise UserError(f"{out}: a sweep over {len(keys)} keys ({', '.join(keys)}): `plot` draws one key (a curve) "
+                        f"or two (a map); read {out / 'sweep.csv'} for more")
+
+    def value(r):
+        v = r.get(column)
+        return float(v) if r.get("status") == "done" and isinstance(v, (int, float)) else math.nan
+
+    fig = _figure(7.0, 5.0)
+    ax = fig.subplots()
+    bad = [r for r in rows if r.get("status") != "done"]
+    if len(keys) == 1:
+        k = keys[0]
+        uniq, pos, labels = _axis([r[k] for r in rows])
+        pts = sorted((pos[r[k]], value(r)) for r in rows)
+        x, y = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
+        ax.plot(x, y, "o-", color="black", lw=1.4, ms=4, label=column)
+        if bad:
+            y0 = float(np.nanmin(y)) if np.any(np.isfinite(y)) else 0.0
+            ax.plot([pos[r[k]] for r in bad], [y0] * len(bad), "x", color="red", ms=8, mew=2,
+                    label="not done (blew up, failed or pending)")
+            ax.legend(fontsize="small")
+        ax.set_xlabel(k)
+        ax.set_ylabel(column)
+        if labels is not None:
+            ax.set_xticks(range(len(labels)), labels)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{column} vs {k} ({len(rows)} cases)")
+    else:
+        kx, ky = keys
+        ux, px, lx = _axis([r[kx] for r in rows])
+        uy, py, ly = _axis([r[ky] for r in rows])
+        if not zipped:
+            z = np.full((len(uy), len(ux)), np.nan)
+            ix = {v: i for i, v in enumerate(ux)}
+            iy = {v: i for i, v in enumerate(uy)}
+            for r in rows:
+                z[iy[r[ky]], ix[r[kx]]] = value(r)
+            xs = np.array([px[v] for v in ux])
+            ys = np.array([py[v] for v in uy])
+            if len(xs) >= 2 and len(ys) >= 2:
+                mesh = ax.pcolormesh(xs, ys, np.ma.masked_invalid(z), shading="nearest", cmap="viridis")
+            else:
+                mesh = ax.scatter(np.repeat(xs[None], len(ys), 0).ravel(), np.repeat(ys[:, None], len(xs), 1).ravel(),
+                                  c=z.ravel(), s=200, marker="s", cmap="viridis")
+        else:
+            mesh = ax.scatter([px[r[kx]] for r in rows], [py[r[ky]] for r in rows], c=[value(r) for r in rows],
+                              s=60, cmap="viridis", edgecolors="black", linewidths=0.5)
+        fig.colorbar(mesh, ax=ax, label=column)
+        if bad:
+            ax.plot([px[r[kx]] for r in bad], [py[r[ky]] for r in bad], "x", color="red", ms=9, mew=2,
+                    label="not done")
+            ax.legend(fontsize="small")
+        ax.set_xlabel(kx)
+        ax.set_ylabel(ky)
+        if lx is not None:
+            ax.set_xticks(range(len(lx)), lx)
+        if ly is not None:
+            ax.set_yticks(range(len(ly)), ly)
+        ax.set_title(f"{column} over {kx} × {ky} ({len(rows)} cases)")
+    safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in column)
+    return _save(fig, Path(path) if path is not None else out / f"sweep_{safe}.png", dpi)
+
+
+def make_sweep_plots(out, columns=None, dpi: int = 120) -> list[Path]:
+    return [plot_sweep(out, c, dpi=dpi) for c in (columns or SWEEP_DEFAULT_COLUMNS)]
+
+
 def cmd_plot(args) -> int:
     if not 10 <= args.dpi <= 1200:
         raise UserError(f"--dpi {args.dpi}: expected 10..1200")
-    for p in make_plots(args.out, dpi=args.dpi):
+    columns = getattr(args, "column", None)
+    if (Path(args.out) / "sweep.csv").is_file():          # a sweep folder: the sweep plot
+        paths = make_sweep_plots(args.out, columns, dpi=args.dpi)
+    else:
+        if columns:
+            raise UserError(f"--column: only for a sweep folder ({args.out} has no sweep.csv)")
+        paths = make_plots(args.out, dpi=args.dpi)
+    for p in paths:
         print(p)
     return 0
 
@@ -235,7 +346,13 @@ def register(subparsers) -> None:
         "plot", help="plot a run's diagnostics and ω(s,t) heat map (PNGs + omega_st.npz in OUT)",
         description="Write energy.png, twist_writhe.png (Lk, Wr, Tw vs t), omega_st.png (ω(s,t) heat map on a "
                     "common absolute arclength grid, NaN beyond each frame's length) and omega_st.npz "
-                    "(s, t, omega, length, nodes) inside OUT, and print their paths.")
-    p.add_argument("out", metavar="OUT", help="output folder of `taichirod run`")
+                    "(s, t, omega, length, nodes) inside OUT, and print their paths. On a sweep folder (one "
+                    "holding sweep.csv): sweep_<column>.png, the column's final value against the varied key "
+                    "(one key) or a map (two keys).")
+    p.add_argument("out", metavar="OUT", help="output folder of `taichirod run`, or a sweep folder of "
+                                              "`taichirod sweep` (then: sweep_<column>.png)")
     p.add_argument("--dpi", type=int, default=120, help="PNG resolution (default 120)")
+    p.add_argument("--column", action="append", default=None, metavar="COL",
+                   help="sweep folder only: the sweep.csv column to draw against the varied key(s) (repeatable; "
+                        "default Wr, Tw, Lk, energy: their final values; e.g. Wr_max for the extreme)")
     p.set_defaults(func=cmd_plot)

@@ -20,6 +20,7 @@ from .errors import SceneError
 AUTO = "auto"
 IMPLICIT_MIN_CLOSED_NODES = 5      # the cyclic banded solve needs its corners outside the band
 IMPLICIT_CONTACT_SAFETY = 0.7      # implicit step with explicit contact: dt ≤ 0.7/ω_c
+OVERDAMPED_CONTACT_SAFETY = 1.0    # overdamped: dt ≤ 1.0·ζ⊥/ω_c²
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "perturbation_width": Key("float", 0.05, "'bump' width (Gaussian sigma), relative to L", _pos, "> 0"),
         "seed": Key("int", 0, "seed of the random part of the perturbation", _nonneg, ">= 0"),
     },
+    "model": {
+        "dynamics": Key("str", "inertial", "'inertial' (the paper's: mass per length 1, drag η1) or 'overdamped' "
+                        "(no inertia: velocity = mobility × force, twist by torque balance)",
+                        choices=("inertial", "overdamped")),
+    },
     "material": {
         "gamma": Key("float", 1.0, "Γ = C/A, twist over bending stiffness", _pos, "> 0"),
         "omega0": Key("float", 0.0, "intrinsic twist density ω0"),
@@ -72,8 +78,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "modulation": Key("float", 0.0, "ω(s,0) = 2π·Tw/L·(1 + modulation·sin(2πs/L))"),
     },
     "drag": {
-        "eta1": Key("float", 1.0, "translational drag η1", _nonneg, ">= 0"),
-        "eta2": Key("float", 1.0, "twist (spin) damping η2 of the intrinsic spin", _nonneg, ">= 0"),
+        "eta1": Key("float", 1.0, "translational drag per length normal to the rod, η1 = ζ⊥", _nonneg, ">= 0"),
+        "eta2": Key("float", 1.0, "inertial: twist (spin) damping η2 of the intrinsic spin", _nonneg, ">= 0"),
+        "tangential_ratio": Key("float", 1.0, "ζ∥/ζ⊥, drag along the rod over drag across it (1: isotropic; "
+                                "0.5: slender filament)", lambda v: 0 < v <= 10, "in (0, 10]"),
+        "rotational": Key("float", 1.0, "overdamped: rotational drag per length ζ_r of the spin about the tangent",
+                          _pos, "> 0"),
+    },
+    "load": {
+        "body_force": Key("vec3", (0.0, 0.0, 0.0), "uniform force per unit length [fx, fy, fz] (gravity, "
+                          "sedimentation)"),
     },
     "contact": {
         "enabled": Key("bool", False, "self-contact r⁻¹⁰ repulsion through a spatial hash"),
@@ -90,6 +104,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     lambda v: 0 <= v <= 100, "in [0, 100]"),
         "regrid": Key("bool", True, "insert a node in every edge after each doubling of the arclength"),
     },
+    "physical": {k: Key("quantity", None, doc) for k, doc in (
+        ("contour_length", "contour length: nm, µm or bp (sets the length unit ℓ = L / rod.length)"),
+        ("bending_persistence", "bending persistence length A/kT (or bending_stiffness)"),
+        ("bending_stiffness", "bending stiffness A: J m, pN nm^2 or kT nm (or bending_persistence)"),
+        ("twist_persistence", "twist persistence length C/kT (or twist_stiffness)"),
+        ("twist_stiffness", "twist stiffness C: J m, pN nm^2 or kT nm (or twist_persistence)"),
+        ("radius", "filament radius: the contact radius a"),
+        ("hydrodynamic_radius", "radius for the drag (default: radius)"),
+        ("viscosity", "solvent viscosity: Pa s, mPa s, cP (default 0.89 mPa s, water at 25 °C)"),
+        ("temperature", "temperature: K or °C (default 298.15 K)"),
+        ("supercoiling", "closed DNA: supercoiling density σ, ΔLk = σ·bp/10.5 (a number)"),
+        ("t_end", "end time with a unit (s, ms, us, ns): sets run.t_end"),
+        ("output_interval", "output interval with a unit: sets run.output_interval"),
+    )},
     "run": {
         "t_end": Key("float", 10.0, "end time", _pos, "> 0"),
         "integrator": Key("str", "implicit", "'implicit' (IMEX: bending, twist waves and drag implicit; "
@@ -114,11 +142,21 @@ SCHEMA: dict[str, dict[str, Key]] = {
 
 def _type_name(kind: str) -> str:
     return {"int": "an integer", "float": "a number", "str": "a string", "bool": "true or false",
-            "float_or_auto": "a number or \"auto\""}[kind]
+            "float_or_auto": "a number or \"auto\"", "vec3": "a list of 3 numbers",
+            "quantity": "a quantity with a unit (e.g. \"50 nm\")"}[kind]
 
 
 def _coerce(path: str, spec: Key, value: Any) -> Any:
     kind = spec.kind
+    if kind == "quantity":           # checked with its unit by `units.convert`
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        return value
+    if kind == "vec3":
+        if (not isinstance(value, (list, tuple)) or len(value) != 3
+                or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in value)):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        return tuple(float(c) for c in value)
     if kind == "float_or_auto" and isinstance(value, str):
         if value != AUTO:
             raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
@@ -170,13 +208,21 @@ class Section:
 class Scene:
     name: str
     rod: Section
+    model: Section
     material: Section
     twist: Section
     drag: Section
+    load: Section
     contact: Section
     growth: Section
+    physical: Section
     run: Section
     source: str = field(default="", compare=False)
+    units: Any = field(default=None, compare=False)      # units.Units of a [physical] section, or None
+
+    @property
+    def overdamped(self) -> bool:
+        return self.model.dynamics == "overdamped"
 
     @property
     def closed(self) -> bool:
@@ -225,6 +271,8 @@ class Scene:
 
 
 def _toml_value(v) -> str:
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_toml_value(c) for c in v) + "]"
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -265,6 +313,12 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
     between keys."""
     if not isinstance(raw, dict):
         raise SceneError("", "expected a TOML table at the top level")
+    import copy
+
+    from .units import convert
+
+    raw = copy.deepcopy(raw)
+    units = convert(raw)                   # a [physical] section sets the nondimensional keys
     problems: list[SceneError] = []
     sections = [s for s in SCHEMA if s]
     for k in raw:
@@ -295,13 +349,13 @@ def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
         resolved[sec] = out
     if problems:
         raise SceneError.combine(problems)
-    scene = _resolve(resolved, raw, name, source, problems)
+    scene = _resolve(resolved, raw, name, source, problems, units)
     if problems:
         raise SceneError.combine(problems)
     return scene
 
 
-def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list) -> Scene | None:
+def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, units=None) -> Scene | None:
     """Topology-dependent defaults and the rules between keys (each broken rule
     is appended to `problems`)."""
     def bad(key, message):
@@ -335,7 +389,11 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list) 
         name=scene_name,
         **{sec: Section(tuple(resolved[sec].items())) for sec in SCHEMA if sec},
         source=source,
+        units=units,
     )
+    if scene.overdamped and run["integrator"] == "rk4":
+        bad("run.integrator", "expected \"implicit\" for model.dynamics = \"overdamped\" (explicit overdamped "
+                              "bending needs dt ∝ h⁴)")
     if scene.contact.radius != AUTO and not (1e-6 * rod["length"] <= scene.contact.radius <= 0.25 * rod["length"]):
         bad("contact.radius", f"expected a radius between 1e-6·L and L/4 (L = rod.length = "
                               f"{rod['length']:g}), got {scene.contact.radius!r}")
@@ -378,18 +436,26 @@ def contact_frequency(scene: Scene) -> float:
 
 
 def contact_dt_limit(scene: Scene) -> float:
-    """The implicit integrator's largest step with explicit contact: C_CONTACT/ω_c
-    (measured on the clover: stable at 0.75/ω_c, marginal at 1.0/ω_c, unstable
-    at 1.24/ω_c); inf without contact."""
+    """The implicit integrator's largest step with explicit contact; inf without
+    contact. Inertial: 0.7/ω_c (measured on the clover: stable at 0.75/ω_c,
+    marginal at 1.0/ω_c, unstable at 1.24/ω_c). Overdamped: a pressed node
+    relaxes at rate ω_c²/ζ⊥ instead of oscillating at ω_c, and the explicit
+    stages are stable for rate·dt below ~2: dt = OVERDAMPED_CONTACT_SAFETY·ζ⊥/ω_c²."""
     w = contact_frequency(scene)
-    return IMPLICIT_CONTACT_SAFETY / w if w > 0 else math.inf
+    if not w > 0:
+        return math.inf
+    if scene.overdamped:
+        return OVERDAMPED_CONTACT_SAFETY * scene.drag.eta1 / (w * w)
+    return IMPLICIT_CONTACT_SAFETY / w
 
 
 def implicit_dt_max(scene: Scene) -> float:
-    """The largest adaptive step: run.dt_max, or the output interval and the contact limit."""
+    """The largest adaptive step: run.dt_max, or the output interval. (With
+    contact the step is also held below `contact_dt_limit` scaled by the
+    closest pair's distance, in the kernel.)"""
     if scene.run.dt_max != AUTO:
         return float(scene.run.dt_max)
-    return min(scene.run.output_interval, contact_dt_limit(scene))
+    return scene.run.output_interval
 
 
 def stable_dt_estimate(scene: Scene, safety: float | None = None) -> float:

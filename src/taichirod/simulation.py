@@ -21,7 +21,7 @@ from .integrators import stage as STG
 from .contact import cells_size, min_distance_rows
 from .initial import initial_centreline, initial_twist
 from .runtime import init_taichi, lean_compile
-from .scene import AUTO, Scene, implicit_dt_max, stable_dt_estimate
+from .scene import AUTO, Scene, contact_dt_limit, implicit_dt_max, stable_dt_estimate
 
 # Above this many nodes the parallel kernels win on a CPU (a parallel loop
 # costs ~0.1 ms to launch there); on a GPU they are always used.
@@ -75,6 +75,9 @@ def rod_parameters(scene: Scene) -> np.ndarray:
     p[L.P_OMEGA0] = scene.material.omega0
     p[L.P_ETA1] = scene.drag.eta1
     p[L.P_ETA2] = scene.drag.eta2
+    p[L.P_TRATIO] = scene.drag.tangential_ratio
+    p[L.P_ZROT] = scene.drag.rotational
+    p[L.P_FX], p[L.P_FY], p[L.P_FZ] = scene.load.body_force
     a = scene.contact_radius
     p[L.P_CRAD] = a
     p[L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
@@ -83,6 +86,10 @@ def rod_parameters(scene: Scene) -> np.ndarray:
     if scene.run.integrator == "implicit":
         p[L.P_DT] = resolve_dt(scene)
         p[L.P_DT_MAX] = implicit_dt_max(scene) if adaptive(scene) else p[L.P_DT]
+        if scene.contact.enabled:      # the contact limit at u = 1, scaled in the kernel by the closest pair
+            p[L.P_DT_CONTACT] = contact_dt_limit(scene)
+            p[L.P_CONTACT_P] = 12.0 if scene.overdamped else 6.0
+            p[L.P_UMIN] = 1.0          # until the first evaluation says otherwise
         p[L.P_DT_CEIL] = p[L.P_DT_MAX]
         p[L.P_DT_MIN] = 1e-12 * scene.run.output_interval
         p[L.P_DT_USE] = p[L.P_DT]
@@ -92,12 +99,31 @@ def rod_parameters(scene: Scene) -> np.ndarray:
         # explicit part going unstable, and the attempt is rejected
         p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0
                               and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0)
+        # a rise beyond this (relative) rejects: round-off for the inertial model; the overdamped
+        # one's position projection moves a resting rod by ~1e-12 and its energy with it
+        p[L.P_ERISE] = 1e-10 if scene.overdamped else 1e-12
         p[L.P_FAC_TAU] = p[L.P_FAC_H] = -1.0
     return p
 
 
 # keys that must agree across the rods of one batch (they fix array shapes or kernels)
-BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid", "run.integrator")
+BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid", "run.integrator",
+                "model.dynamics")
+
+
+def batch_features(scenes) -> int:
+    """The kernels' compile-time features (`layout.F_*`) for a batch: a term
+    is compiled in when any rod needs it (it then acts as 0 on the others)."""
+    f = 0
+    if scenes[0].contact.enabled:
+        f |= L.F_CONTACT
+    if any(sc.drag.tangential_ratio != 1.0 for sc in scenes):
+        f |= L.F_ANISO
+    if any(any(c != 0.0 for c in sc.load.body_force) for sc in scenes):
+        f |= L.F_BODY
+    if scenes[0].overdamped:
+        f |= L.F_OVERDAMPED
+    return f
 
 
 def _check_batch(scenes) -> None:
@@ -150,6 +176,7 @@ class Simulation:
     # -- memory -------------------------------------------------------------
     def _alloc(self, n: int):
         self.contact = bool(self.scene.contact.enabled)
+        self.feats = batch_features(self.scenes)
         self.n = n
         B = self.B
         self.x = ti.Vector.ndarray(3, ti.f64, shape=(B, n))
@@ -270,12 +297,12 @@ class Simulation:
         if self._parallel():
             for _ in range(n):
                 for s in range(4):
-                    RK4.stage_parallel(*args, self.cells, self._dt, s, self.closed, self.contact)
+                    RK4.stage_parallel(*args, self.cells, self._dt, s, self.closed, self.feats)
                 RK4.finish_parallel(*args, self._dt, self.closed)
         elif self.B > 1 or self.arch == "gpu":
-            RK4.advance_rods(*args, self.cells, self._dt, n, self.closed, self.contact)
+            RK4.advance_rods(*args, self.cells, self._dt, n, self.closed, self.feats)
         else:
-            RK4.advance_serial(*args, self.cells, self._dt, n, self.closed, self.contact)
+            RK4.advance_serial(*args, self.cells, self._dt, n, self.closed, self.feats)
         self._nsteps += n
         self._par_cache = None
 
@@ -292,15 +319,15 @@ class Simulation:
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
         if self._parallel():
             for _ in range(max_attempts):
-                IM.begin_parallel(*args, t_target, self.closed)
+                IM.begin_parallel(*args, t_target, self.closed, self.feats)
                 for s in range(2):
-                    IM.stage_parallel(*args, self.cells, s, self.closed, self.contact)
-                if IM.finish_parallel(*args, t_target, self.closed) == 0:
+                    IM.stage_parallel(*args, self.cells, s, self.closed, self.feats)
+                if IM.finish_parallel(*args, t_target, self.closed, self.feats) == 0:
                     break
         elif self.B > 1 or self.arch == "gpu":
-            IM.advance_rods(*args, self.cells, t_target, max_attempts, self.closed, self.contact)
+            IM.advance_rods(*args, self.cells, t_target, max_attempts, self.closed, self.feats)
         else:
-            IM.advance_serial(*args, self.cells, t_target, max_attempts, self.closed, self.contact)
+            IM.advance_serial(*args, self.cells, t_target, max_attempts, self.closed, self.feats)
 
     def steps_until(self, t: float) -> int:
         """RK4: the number of steps to time t (rounded)."""
@@ -383,8 +410,12 @@ class Simulation:
 
     # -- output -------------------------------------------------------------
     def _evaluate(self):
-        STG.evaluate(self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells,
-                   self.closed, self.contact)
+        args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells, self.closed, self.feats)
+        if self.scene.overdamped:
+            with lean_compile():
+                STG.evaluate_overdamped(*args)
+        else:
+            STG.evaluate(*args)
 
     def snapshot(self, rod: int = 0) -> dict:
         """NumPy copies of one rod's state: x (N,3), v, omega (N,), spin
@@ -445,7 +476,8 @@ class Simulation:
         current state, or of `snap` if given (a snapshot of that rod)."""
         snap = self.snapshot(rod) if snap is None else snap
         sc = self.scenes[rod]
-        return D.compute(snap, sc.material.gamma, sc.material.omega0, self.closed)
+        return D.compute(snap, sc.material.gamma, sc.material.omega0, self.closed, overdamped=sc.overdamped,
+                         units=sc.units)
 
 
 def _refine(x, v, om, sp, closed):

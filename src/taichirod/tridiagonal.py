@@ -140,18 +140,58 @@ def _inv_mass(ih, i, n, closed: ti.template()):
 
 
 @ti.func
-def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
-    """Factor rod b's tension matrix from the unit tangents V_T (1/h in P_IH)."""
-    ih = par[b, L.P_IH]
+def _node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
+    ne = n if ti.static(closed) else n - 1
+    t = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(closed) or i < ne:
+        t += wv[b, i, L.V_T]
+    if ti.static(closed) or i > 0:
+        im = i - 1
+        if ti.static(closed):
+            if im < 0:
+                im += n
+        t += wv[b, im, L.V_T]
+    return t.normalized()
+
+
+@ti.func
+def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.template(), feats: ti.template()):
+    """M_i u: 1/μ_i (inertial: the acceleration of a force); overdamped, the
+    resistive-force mobility (1/(ζ⊥μ_i))[u + (ζ⊥/ζ∥ − 1)(n·u)n], n the node tangent."""
+    r = u * _inv_mass(par[b, L.P_IH], i, n, closed)
+    if ti.static(feats & L.F_OVERDAMPED):
+        r = r / par[b, L.P_ETA1]
+        if ti.static(feats & L.F_ANISO):
+            nt = _node_tangent(wv, b, i, n, closed)
+            r += (1.0 / par[b, L.P_TRATIO] - 1.0) * nt.dot(r) * nt
+    return r
+
+
+@ti.func
+def _row(wv: ti.template(), par: ti.template(), b, j, n, closed: ti.template(), feats: ti.template()):
+    """(d_j, c_j) of the constraint matrix: t_j·(M_{j+1}(…) − M_j(…)) for edge j."""
+    ne = n if ti.static(closed) else n - 1
+    t = wv[b, j, L.V_T]
+    k = _next(j, ne, closed)       # node j+1 (and edge j+1)
+    d = -(t.dot(mobility(wv, par, b, j, n, t, closed, feats)) + t.dot(mobility(wv, par, b, k, n, t, closed, feats)))
+    c = 0.0
+    if ti.static(closed) or j < ne - 1:
+        c = t.dot(mobility(wv, par, b, k, n, wv[b, k, L.V_T], closed, feats))
+    return d, c
+
+
+@ti.func
+def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
+                feats: ti.template()):
+    """Factor rod b's constraint (tension) matrix from the unit tangents V_T
+    (1/h in P_IH): masses for the inertial model, mobilities for the
+    overdamped one."""
     ne = n if ti.static(closed) else n - 1
     if ti.static(not closed):
         cp = 0.0
         a = 0.0
         for j in range(ne):
-            d = -(_inv_mass(ih, j, n, closed) + _inv_mass(ih, j + 1, n, closed))
-            c = 0.0
-            if j < ne - 1:
-                c = wv[b, j, L.V_T].dot(wv[b, j + 1, L.V_T]) * _inv_mass(ih, j + 1, n, closed)
+            d, c = _row(wv, par, b, j, n, closed, feats)
             im = 1.0 / (d - a * cp)
             ws[b, j, L.S_TA] = a
             ws[b, j, L.S_TIM] = im
@@ -159,16 +199,15 @@ def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, 
             ws[b, j, L.S_CP] = cp
             a = c                       # the matrix is symmetric: a_{j+1} = c_j
     else:
-        c_last = wv[b, ne - 1, L.V_T].dot(wv[b, 0, L.V_T]) * ih     # a_0 = c_{n−1}
+        d_last, c_last = _row(wv, par, b, ne - 1, n, closed, feats)      # a_0 = c_{n−1}
         a0 = c_last
-        d0 = -2.0 * ih
+        d0, c0 = _row(wv, par, b, 0, n, closed, feats)
         gam = -d0
         cp = 0.0
         a = a0
         z = 0.0
         for j in range(ne):
-            d = -2.0 * ih
-            c = wv[b, j, L.V_T].dot(wv[b, _next(j, ne, closed), L.V_T]) * ih
+            d, c = _row(wv, par, b, j, n, closed, feats)
             u = 0.0
             aj = a
             if j == 0:

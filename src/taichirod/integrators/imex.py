@@ -83,8 +83,10 @@ GROW_MAX, SHRINK_MIN = 2.0, 0.2
 SAFETY = 0.9
 C_TWIST = 0.04               # stability constants, measured at η = 1 with margin 1.5 (README)
 C_CURV = 0.05
+C_TWIST_OD = 0.002          # overdamped analogues (measured, README), with SAFETY_OD
+C_CURV_OD = 0.01
+SAFETY_OD = 0.4
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
-ENERGY_RISE = 1e-12        # relative energy rise that rejects an attempt (P_ECHECK)
 CEIL_DROP = 0.7
 CEIL_RELAX = 1.003
 
@@ -143,14 +145,38 @@ def _dminus_spin(ws: ti.template(), b, i, n, h, slot: ti.template(), closed: ti.
 # -- the implicit systems ---------------------------------------------------------------
 
 @ti.func
-def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+def _motion_coeffs(par: ti.template(), b, tau, h, feats: ti.template()):
+    """(a, β) of the motion system a·M + β·DᵀD: inertial (1 + τη1, τ²A/h³),
+    overdamped (ζ⊥, τA/h³)."""
+    a = 1.0 + tau * par[b, L.P_ETA1]
+    beta = tau * tau * par[b, L.P_GINV] / (h * h * h)
+    if ti.static(feats & L.F_OVERDAMPED):
+        a = par[b, L.P_ETA1]
+        beta = tau * par[b, L.P_GINV] / (h * h * h)
+    return a, beta
+
+
+@ti.func
+def _twist_coeffs(par: ti.template(), b, tau, h, feats: ti.template()):
+    """(c, c′) of the twist system (I − cΔ_h)ω = ω* + c′D⁻m*: inertial
+    c′ = τ/(1 + τη2), c = τc′/h²; overdamped (torque balance ζ_r m = ω_s)
+    c = τ/(ζ_r h²), c′ = 0 (no spin state)."""
+    c1 = tau / (1.0 + tau * par[b, L.P_ETA2])
+    c = tau * c1 / (h * h)
+    if ti.static(feats & L.F_OVERDAMPED):
+        c1 = 0.0
+        c = tau / (par[b, L.P_ZROT] * h * h)
+    return c, c1
+
+
+@ti.func
+def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
     """Factor both implicit matrices of every rod whose (τ, h) changed."""
     for b, i in ti.ndrange((b0, b1), n):
         tau = GAMMA * par[b, L.P_DT_TRY]
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
-            beta = tau * tau * par[b, L.P_GINV] / (h * h * h)
-            a = 1.0 + tau * par[b, L.P_ETA1]
+            a, beta = _motion_coeffs(par, b, tau, h, feats)
             # velocity system (1 + τη1)M + τ²(A/h³)DᵀD: Σ_v D_vi D_vj over the vertices v
             vm = ti.cast(_valid_vertex(i - 1, n, closed), ti.f64)
             v0 = ti.cast(_valid_vertex(i, n, closed), ti.f64)
@@ -164,7 +190,7 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_XD, L.S_XL1, L.S_XL2)
             if ti.static(closed):
-                beta = tau * tau * par[b, L.P_GINV] / (h * h * h)
+                _, beta = _motion_coeffs(par, b, tau, h, feats)
                 par[b, L.P_XC] = -4.0 * beta
                 par[b, L.P_XC + 1] = beta
                 par[b, L.P_XC + 2] = beta
@@ -173,7 +199,7 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
         tau = GAMMA * par[b, L.P_DT_TRY]
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
-            c = tau * tau / (1.0 + tau * par[b, L.P_ETA2]) / (h * h)
+            c, _ = _twist_coeffs(par, b, tau, h, feats)
             held = False
             if ti.static(not closed):
                 held = i == 0 or i == n - 1
@@ -194,7 +220,7 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_WD, L.S_WL1, L.S_WL2)
             if ti.static(closed):
-                c = tau * tau / (1.0 + tau * par[b, L.P_ETA2]) / (h * h)
+                c, _ = _twist_coeffs(par, b, tau, h, feats)
                 par[b, L.P_WC] = -c
                 par[b, L.P_WC + 1] = 0.0
                 par[b, L.P_WC + 2] = 0.0
@@ -204,13 +230,19 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
 
 
 @ti.func
-def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                 feats: ti.template()):
     """(x, v) = (x*, v*) + τ I(x, v): in x* (V_XS), v* (V_VS) and (A/h³)DᵀDx*/μ
-    (V_KX2); out x, v in V_XS, V_VS."""
-    factor_systems(ws, par, b0, b1, n, closed)
+    (V_KX2); out x, v in V_XS, V_VS. Overdamped: u = (x − x*)/τ solves
+    (ζ⊥M + τ(A/h³)DᵀD)u = −(A/h³)DᵀDx* (V_VS holds u)."""
+    factor_systems(ws, par, b0, b1, n, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         tau = GAMMA * par[b, L.P_DT_TRY]
-        wv[b, i, L.V_B] = node_mass(par[b, L.P_H], i, n, closed) * (wv[b, i, L.V_VS] - tau * wv[b, i, L.V_KX2])
+        mu = node_mass(par[b, L.P_H], i, n, closed)
+        if ti.static(feats & L.F_OVERDAMPED):
+            wv[b, i, L.V_B] = -mu * wv[b, i, L.V_KX2]
+        else:
+            wv[b, i, L.V_B] = mu * (wv[b, i, L.V_VS] - tau * wv[b, i, L.V_KX2])
     for b in range(b0, b1):
         BD.solve(ws, wv, L.V_B, b, n, L.S_XD, L.S_XL1, L.S_XL2)
         if ti.static(closed):
@@ -222,19 +254,20 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
 
 
 @ti.func
-def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
     """(ω, m) = (ω*, m*) + τ I(ω, m): in ω* (S_WS), m* (S_MS); out ω, m there.
-    Uses the factors of `factor_systems` (called by `solve_motion`)."""
+    Uses the factors of `factor_systems` (called by `solve_motion`).
+    Overdamped: ω only (m = 0 is stored)."""
     for b, i in ti.ndrange((b0, b1), n):
         tau = GAMMA * par[b, L.P_DT_TRY]
         h = par[b, L.P_H]
-        c1 = tau / (1.0 + tau * par[b, L.P_ETA2])
+        c, c1 = _twist_coeffs(par, b, tau, h, feats)
         rhs = ws[b, i, L.S_WS]
-        if ti.static(closed) or (i >= 1 and i <= n - 2):
-            rhs += c1 * _dminus_spin(ws, b, i, n, h, L.S_MS, closed)
+        if ti.static(not (feats & L.F_OVERDAMPED)):
+            if ti.static(closed) or (i >= 1 and i <= n - 2):
+                rhs += c1 * _dminus_spin(ws, b, i, n, h, L.S_MS, closed)
         if ti.static(not closed):
             # the held end values move to the right-hand side of their neighbours' rows
-            c = tau * c1 / (h * h)
             if i == 1:
                 rhs += c * ws[b, 0, L.S_WS]
             if i == n - 2:
@@ -248,9 +281,10 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
     for b, i in ti.ndrange((b0, b1), n):
         tau = GAMMA * par[b, L.P_DT_TRY]
         m = 0.0
-        if ti.static(closed) or i < ne:
-            dw = ws[b, _wrap(i + 1, n, closed), L.S_BR] - ws[b, i, L.S_BR]
-            m = (ws[b, i, L.S_MS] + tau * dw / par[b, L.P_H]) / (1.0 + tau * par[b, L.P_ETA2])
+        if ti.static(not (feats & L.F_OVERDAMPED)):
+            if ti.static(closed) or i < ne:
+                dw = ws[b, _wrap(i + 1, n, closed), L.S_BR] - ws[b, i, L.S_BR]
+                m = (ws[b, i, L.S_MS] + tau * dw / par[b, L.P_H]) / (1.0 + tau * par[b, L.P_ETA2])
         ws[b, i, L.S_MS] = m
     for b, i in ti.ndrange((b0, b1), n):
         ws[b, i, L.S_WS] = ws[b, i, L.S_BR]
@@ -294,13 +328,15 @@ def exact_total_twist(omega: ti.template(), ws: ti.template(), par: ti.template(
 
 
 @ti.func
-def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
-    """Stage positions V_XS onto |e_j| = h (Newton steps of the tension matrix),
-    then the stage velocity V_VS onto t_j·(v_{j+1} − v_j) = r h (paper eq. 19).
-    Leaves the edges and the factored tension matrix of the projected positions."""
+def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                  feats: ti.template()):
+    """Stage positions V_XS onto |e_j| = h (Newton steps of the mass-weighted
+    tension matrix), then (inertial) the stage velocity V_VS onto
+    t_j·(v_{j+1} − v_j) = r h (paper eq. 19). Leaves the edges of the projected
+    positions (V_T, S_L, S_IL)."""
     ne = n if ti.static(closed) else n - 1
     for _ in ti.static(range(NEWTON_SWEEPS)):
-        compute_edges_lean(wv, ws, par, b0, b1, n, closed)
+        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
         for b, j in ti.ndrange((b0, b1), ne):
             h = par[b, L.P_H]
             le = ws[b, j, L.S_L]
@@ -309,14 +345,15 @@ def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
             solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
-    compute_edges_lean(wv, ws, par, b0, b1, n, closed)
-    for b, j in ti.ndrange((b0, b1), ne):
-        dv = wv[b, _wrap(j + 1, n, closed), L.V_VS] - wv[b, j, L.V_VS]
-        ws[b, j, L.S_RHS] = par[b, L.P_R] * par[b, L.P_H] - wv[b, j, L.V_T].dot(dv)
-    for b in range(b0, b1):
-        solve_lean(ws, par, b, n, closed)
-    for b, i in ti.ndrange((b0, b1), n):
-        wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
+    if ti.static(not (feats & L.F_OVERDAMPED)):
+        for b, j in ti.ndrange((b0, b1), ne):
+            dv = wv[b, _wrap(j + 1, n, closed), L.V_VS] - wv[b, j, L.V_VS]
+            ws[b, j, L.S_RHS] = par[b, L.P_R] * par[b, L.P_H] - wv[b, j, L.V_T].dot(dv)
+        for b in range(b0, b1):
+            solve_lean(ws, par, b, n, closed)
+        for b, i in ti.ndrange((b0, b1), n):
+            wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
 
 
 # -- one attempted step -------------------------------------------------------------------
@@ -329,16 +366,21 @@ def _vertex_energy(e0, e1, h, ginv, w, omega0, weight):
 
 
 @ti.func
-def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
+                 feats: ti.template()):
     """Kinetic + spin + bending + twist energy of rod b's stage slots (V_XS, V_VS,
     S_WS, S_MS; no contact)."""
     h = par[b, L.P_H]
     ne = n if ti.static(closed) else n - 1
     e = 0.0
     for i in range(n):
-        e += 0.5 * node_mass(h, i, n, closed) * wv[b, i, L.V_VS].dot(wv[b, i, L.V_VS])
-        if i < ne:
-            e += 0.5 * h * ws[b, i, L.S_MS] ** 2
+        if ti.static(not (feats & L.F_OVERDAMPED)):
+            e += 0.5 * node_mass(h, i, n, closed) * wv[b, i, L.V_VS].dot(wv[b, i, L.V_VS])
+            if i < ne:
+                e += 0.5 * h * ws[b, i, L.S_MS] ** 2
+        if ti.static(feats & L.F_BODY):          # the potential of the body force
+            e -= node_mass(h, i, n, closed) * ti.Vector([par[b, L.P_FX], par[b, L.P_FY],
+                                                         par[b, L.P_FZ]]).dot(wv[b, i, L.V_XS])
         if _valid_vertex(i, n, closed):
             e += _vertex_energy(wv[b, i, L.V_XS] - wv[b, _wrap(i - 1, n, closed), L.V_XS],
                                 wv[b, _wrap(i + 1, n, closed), L.V_XS] - wv[b, i, L.V_XS],
@@ -349,7 +391,8 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
 
 
 @ti.func
-def stability_step(x: ti.template(), omega: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+def stability_step(x: ti.template(), omega: ti.template(), par: ti.template(), b, n, closed: ti.template(),
+                   feats: ti.template()):
     """The largest step the explicit part is stable at, from the state (measured
     on uniform rings, see the README's Integrators section): the twist–bending
     coupling at the crossover wavenumber Γ|ω − ω0| gives dt ≤ C_TWIST/(Γ·W),
@@ -372,12 +415,18 @@ def stability_step(x: ti.template(), omega: ti.template(), par: ti.template(), b
             count += 1
     w2 /= ti.max(count, 1)
     k2 /= ti.max(count, 1)
-    return 1.0 / ti.max(gam * ti.sqrt(w2) / C_TWIST, k2 / (C_CURV * ti.sqrt(gam)) + 1e-300)
+    dt = 1.0 / ti.max(gam * ti.sqrt(w2) / C_TWIST, k2 / (C_CURV * ti.sqrt(gam)) + 1e-300)
+    if ti.static(feats & L.F_OVERDAMPED):
+        # overdamped, measured on uniform rings (README): curvature dt ≈ 0.01·ζ⊥Γ/κ⁴, twist–bending
+        # coupling dt ≈ 0.002·ζ⊥/(Γ|ω − ω0|)²; their rates add
+        rate = k2 * k2 / (C_CURV_OD * par[b, L.P_ETA1] * gam) + gam * gam * w2 / (C_TWIST_OD * par[b, L.P_ETA1])
+        dt = SAFETY_OD / (rate + 1e-300)
+    return dt
 
 
 @ti.func
 def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(),
-                  par: ti.template(), b0, b1, t_target, closed: ti.template()):
+                  par: ti.template(), b0, b1, t_target, closed: ti.template(), feats: ti.template()):
     """Choose the step of this attempt: never past t_target; a remainder below
     two steps is split evenly (adaptive) so that no tiny step is left; the
     adaptive step is held to the explicit part's stability (`stability_step`)."""
@@ -389,8 +438,13 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         adaptive = par[b, L.P_RTOL] > 0.0
         if adaptive:
             dt = ti.min(dt, par[b, L.P_DT_CEIL])
+            if par[b, L.P_DT_CONTACT] > 0.0:
+                # explicit contact: its stiffness grows as u⁻¹² as the closest pair (u = r/2a, at the last
+                # evaluation) approaches; take 0.9·u (it may close in during the step), at most the cutoff
+                u = 0.9 * ti.min(par[b, L.P_UMIN], par[b, L.P_CCUT] / (2.0 * par[b, L.P_CRAD]))
+                dt = ti.min(dt, par[b, L.P_DT_CONTACT] * u ** par[b, L.P_CONTACT_P])
             if par[b, L.P_ECHECK] == 0.0:      # no energy check: hold the step below the measured limits
-                dt = ti.min(dt, stability_step(x, omega, par, b, n, closed))
+                dt = ti.min(dt, stability_step(x, omega, par, b, n, closed, feats))
             # down to the ladder dt_max·2^(−k/LADDER): the factorisations are reused while the rung stays
             rung = ti.ceil(LADDER * ti.log(par[b, L.P_DT_MAX] / dt) / ti.log(2.0) - 1e-9)
             dt = par[b, L.P_DT_MAX] * ti.exp(-ti.max(rung, 0.0) * ti.log(2.0) / LADDER)
@@ -411,22 +465,24 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 
 @ti.func
 def implicit_stage(x: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
-                   closed: ti.template()):
+                   closed: ti.template(), feats: ti.template()):
     """Y = Y* + τI(Y) with the geometric twist exact: motion first, projected onto
-    the constraints, then the twist of the motion, then the twist waves."""
+    the constraints, then the twist of the motion, then the twist waves
+    (overdamped: the twist diffusion)."""
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
-    solve_motion(wv, ws, par, b0, b1, n, closed)
-    project_stage(wv, ws, par, b0, b1, n, closed)
+    solve_motion(wv, ws, par, b0, b1, n, closed, feats)
+    project_stage(wv, ws, par, b0, b1, n, closed, feats)
     geometric_twist(x, wv, ws, par, b0, b1, n, closed)
-    solve_twist(ws, par, b0, b1, n, closed)
+    solve_twist(ws, par, b0, b1, n, closed, feats)
 
 
 @ti.func
 def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
-                  ws: ti.template(), par: ti.template(), b0, b1, t_target, closed: ti.template()):
+                  ws: ti.template(), par: ti.template(), b0, b1, t_target, closed: ti.template(),
+                  feats: ti.template()):
     """Start an ARS(2,2,2) attempt: choose its step, load yₙ into the stage slots."""
     n = x.shape[1]
-    begin_attempt(x, v, omega, spin, par, b0, b1, t_target, closed)
+    begin_attempt(x, v, omega, spin, par, b0, b1, t_target, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         wv[b, i, L.V_XS] = x[b, i]
         wv[b, i, L.V_VS] = v[b, i]
@@ -434,13 +490,13 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         ws[b, i, L.S_MS] = spin[b, i]
     for b in range(b0, b1):
         if par[b, L.P_ECHECK] > 0.0 and par[b, L.P_RTOL] > 0.0:
-            par[b, L.P_E0] = stage_energy(wv, ws, par, b, n, closed)
+            par[b, L.P_E0] = stage_energy(wv, ws, par, b, n, closed, feats)
 
 
 @ti.func
 def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
                   ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
-                  closed: ti.template(), contact: ti.template()):
+                  closed: ti.template(), feats: ti.template()):
     """Stage s of the attempt (s = 0: at yₙ, s = 1: at Y2): f there, E = f − I,
     the next stage's base Y*, and its implicit solve:
       s = 0:  Y* = yₙ + γdt E(yₙ)                                   → Y2,
@@ -452,36 +508,71 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     for b, i in ti.ndrange((b0, b1), n):
         if s == 1:
             ws[b, i, L.S_M2] = ws[b, i, L.S_MS]
-    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, contact)
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats)
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
+    if ti.static(feats & L.F_OVERDAMPED):
+        for b, i in ti.ndrange((b0, b1), n):     # I_ω(Y2), before the loop below overwrites S_WS
+            if s == 1:
+                ws[b, i, L.S_BR] = _twist_diffusion(ws, par, b, i, n, closed)
     for b, i in ti.ndrange((b0, b1), n):
         dt = par[b, L.P_DT_TRY]
         vs = wv[b, i, L.V_VS]
-        e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * vs + wv[b, i, L.V_KX2]
         ew = _dilution(par, b, i, n, ws[b, i, L.S_WS], closed)
-        if s == 0:
-            wv[b, i, L.V_E1] = e
-            ws[b, i, L.S_E1W] = ew
-            wv[b, i, L.V_XS] = x[b, i]
-            wv[b, i, L.V_VS] = v[b, i] + GAMMA * dt * e
-            ws[b, i, L.S_WS] = omega[b, i] + GAMMA * dt * ew
-            ws[b, i, L.S_MS] = spin[b, i]
+        if ti.static(feats & L.F_OVERDAMPED):
+            # ẋ = f_x; I_x = −(A/h³)DᵀDx/(ζ⊥μ); I_ω = Δ_h ω/ζ_r
+            izeta = 1.0 / par[b, L.P_ETA1]
+            e = wv[b, i, L.V_KX] + izeta * wv[b, i, L.V_KX2]
+            if s == 0:
+                wv[b, i, L.V_E1] = e
+                ws[b, i, L.S_E1W] = ew
+                wv[b, i, L.V_XS] = x[b, i] + GAMMA * dt * e
+                ws[b, i, L.S_WS] = omega[b, i] + GAMMA * dt * ew
+            else:
+                i2 = -izeta * wv[b, i, L.V_KX2]
+                i2w = ws[b, i, L.S_BR]
+                # the error estimate's stage-2 part: (1−δ)(E2 − E1) − γI2
+                wv[b, i, L.V_V2] = (1.0 - DELTA) * (e - wv[b, i, L.V_E1]) - GAMMA * i2
+                ws[b, i, L.S_E2W] = (1.0 - DELTA) * (ew - ws[b, i, L.S_E1W]) - GAMMA * i2w
+                wv[b, i, L.V_XS] = x[b, i] + dt * (DELTA * wv[b, i, L.V_E1] + (1.0 - DELTA) * e + (1.0 - GAMMA) * i2)
+                ws[b, i, L.S_WS] = omega[b, i] + dt * (DELTA * ws[b, i, L.S_E1W] + (1.0 - DELTA) * ew
+                                                        + (1.0 - GAMMA) * i2w)
         else:
-            wv[b, i, L.V_V2] = vs
-            ws[b, i, L.S_E2W] = ew
-            i2 = -wv[b, i, L.V_KX2] - par[b, L.P_ETA1] * vs
-            i2w = _dminus_spin(ws, b, i, n, par[b, L.P_H], L.S_M2, closed)
-            wv[b, i, L.V_XS] = x[b, i] + dt * (1.0 - GAMMA) * vs
-            wv[b, i, L.V_VS] = v[b, i] + dt * (DELTA * wv[b, i, L.V_E1] + (1.0 - DELTA) * e + (1.0 - GAMMA) * i2)
-            ws[b, i, L.S_WS] = omega[b, i] + dt * (DELTA * ws[b, i, L.S_E1W] + (1.0 - DELTA) * ew
-                                                    + (1.0 - GAMMA) * i2w)
-            ws[b, i, L.S_MS] = spin[b, i] + dt * (1.0 - GAMMA) * ws[b, i, L.S_KM]     # I_m(Y2) = f_m(Y2)
+            e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * vs + wv[b, i, L.V_KX2]
+            if s == 0:
+                wv[b, i, L.V_E1] = e
+                ws[b, i, L.S_E1W] = ew
+                wv[b, i, L.V_XS] = x[b, i]
+                wv[b, i, L.V_VS] = v[b, i] + GAMMA * dt * e
+                ws[b, i, L.S_WS] = omega[b, i] + GAMMA * dt * ew
+                ws[b, i, L.S_MS] = spin[b, i]
+            else:
+                wv[b, i, L.V_V2] = vs
+                ws[b, i, L.S_E2W] = ew
+                i2 = -wv[b, i, L.V_KX2] - par[b, L.P_ETA1] * vs
+                i2w = _dminus_spin(ws, b, i, n, par[b, L.P_H], L.S_M2, closed)
+                wv[b, i, L.V_XS] = x[b, i] + dt * (1.0 - GAMMA) * vs
+                wv[b, i, L.V_VS] = v[b, i] + dt * (DELTA * wv[b, i, L.V_E1] + (1.0 - DELTA) * e
+                                                   + (1.0 - GAMMA) * i2)
+                ws[b, i, L.S_WS] = omega[b, i] + dt * (DELTA * ws[b, i, L.S_E1W] + (1.0 - DELTA) * ew
+                                                        + (1.0 - GAMMA) * i2w)
+                ws[b, i, L.S_MS] = spin[b, i] + dt * (1.0 - GAMMA) * ws[b, i, L.S_KM]     # I_m(Y2) = f_m(Y2)
     for b in range(b0, b1):
         c = GAMMA if s == 0 else 1.0
         par[b, L.P_H] = par[b, L.P_H0] * ti.exp(par[b, L.P_R] * c * par[b, L.P_DT_TRY])
-    implicit_stage(x, wv, ws, par, b0, b1, n, closed)
+    implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats)
     if ti.static(closed):
         exact_total_twist(omega, ws, par, b0, b1, n, s)
+
+
+@ti.func
+def _twist_diffusion(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
+    """Overdamped twist: (ω_{i+1} − 2ω_i + ω_{i−1})/(ζ_r h²) (0 at an open rod's held ends)."""
+    r = 0.0
+    if ti.static(closed) or (i >= 1 and i <= n - 2):
+        h = par[b, L.P_H]
+        r = (ws[b, _wrap(i + 1, n, closed), L.S_WS] - 2.0 * ws[b, i, L.S_WS]
+             + ws[b, _wrap(i - 1, n, closed), L.S_WS]) / (par[b, L.P_ZROT] * h * h)
+    return r
 
 
 @ti.func
@@ -495,12 +586,45 @@ def _dilution(par: ti.template(), b, i, n, w, closed: ti.template()):
 
 @ti.func
 def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv: ti.template(), par: ti.template(),
-                   b0, b1, n, closed: ti.template()):
-    """The embedded error of the step relative to the step's own change, per rod:
+                   b0, b1, n, closed: ti.template(), feats: ti.template()):
+    """The embedded error of the step relative to the step's own change, per rod
+    (overdamped: dt[(1−δ)(E2 − E1) + γ(I3 − I2)] on positions and twist):
     err = max over (positions, twist) of RMS(error) / (rtol·RMS(change) + ATOL·scale),
     scale = L for positions and max|ω| + 2π/L for twist. For a mode changing at
     rate λ the ratio is about λ·dt/5, whatever its amplitude, so rtol bounds
     how far the fastest active motion may move within one step."""
+    if ti.static(feats & L.F_OVERDAMPED):
+        # the raw estimate holds I3 − I2 of the stiff ∂⁴, which amplifies grid-scale noise of the
+        # positions by A/(ζh⁴); filter it through the stage matrix (Shampine's (I − τJ)⁻¹ filter):
+        # the stiff, damped modes drop out and the resolved ones are kept
+        linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)        # I3 on positions
+        for b, i in ti.ndrange((b0, b1), n):
+            dt = par[b, L.P_DT_TRY]
+            mu = node_mass(par[b, L.P_H], i, n, closed)
+            ex = dt * (wv[b, i, L.V_V2] - GAMMA / par[b, L.P_ETA1] * wv[b, i, L.V_KX2])
+            wv[b, i, L.V_B] = mu * par[b, L.P_ETA1] * ex
+            ws[b, i, L.S_BR] = dt * (ws[b, i, L.S_E2W] + GAMMA * _twist_diffusion(ws, par, b, i, n, closed))
+        # …and without its part along the constraint: stretching the edges is what the position
+        # projection removes, not an error of the motion (the mass-weighted velocity projection,
+        # with the tangents and factored matrix `project_stage` left)
+        ne = n if ti.static(closed) else n - 1
+        for b, j in ti.ndrange((b0, b1), ne):
+            de = wv[b, _wrap(j + 1, n, closed), L.V_B] - wv[b, j, L.V_B]
+            ws[b, j, L.S_RHS] = -wv[b, j, L.V_T].dot(de) * par[b, L.P_IH] / par[b, L.P_ETA1]
+        for b in range(b0, b1):
+            solve_lean(ws, par, b, n, closed)
+        for b, i in ti.ndrange((b0, b1), n):
+            wv[b, i, L.V_B] += constraint_force(wv, ws, b, i, n, closed) * par[b, L.P_ETA1]
+        for _ in ti.static(range(2)):      # twice: the embedded first-order solution is not L-stable
+            for b in range(b0, b1):
+                BD.solve(ws, wv, L.V_B, b, n, L.S_XD, L.S_XL1, L.S_XL2)
+                BD.solve(ws, ws, L.S_BR, b, n, L.S_WD, L.S_WL1, L.S_WL2)
+                if ti.static(closed):
+                    BD.correct_cyclic(ws, par, wv, L.V_B, b, n, L.S_XZ, L.P_XC)
+                    BD.correct_cyclic(ws, par, ws, L.S_BR, b, n, L.S_WZ, L.P_WC)
+            if ti.static(_ == 0):
+                for b, i in ti.ndrange((b0, b1), n):
+                    wv[b, i, L.V_B] *= node_mass(par[b, L.P_H], i, n, closed) * par[b, L.P_ETA1]
     for b in range(b0, b1):
         dt = par[b, L.P_DT_TRY]
         h = par[b, L.P_H]
@@ -510,13 +634,19 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
         dw = 0.0
         wmax = 0.0
         for i in range(n):
-            ex = GAMMA * dt * (wv[b, i, L.V_VS] - wv[b, i, L.V_V2])
+            ex = ti.Vector([0.0, 0.0, 0.0])
+            ew = 0.0
+            if ti.static(feats & L.F_OVERDAMPED):
+                ex = wv[b, i, L.V_B]
+                ew = ws[b, i, L.S_BR]
+            else:
+                ex = GAMMA * dt * (wv[b, i, L.V_VS] - wv[b, i, L.V_V2])
+                ew = dt * ((1.0 - DELTA) * (ws[b, i, L.S_E2W] - ws[b, i, L.S_E1W])
+                           + GAMMA * (_dminus_spin(ws, b, i, n, h, L.S_MS, closed)
+                                      - _dminus_spin(ws, b, i, n, h, L.S_M2, closed)))
             sx += ex.dot(ex)
             cx = wv[b, i, L.V_XS] - x[b, i]
             dx += cx.dot(cx)
-            ew = dt * ((1.0 - DELTA) * (ws[b, i, L.S_E2W] - ws[b, i, L.S_E1W])
-                       + GAMMA * (_dminus_spin(ws, b, i, n, h, L.S_MS, closed)
-                                  - _dminus_spin(ws, b, i, n, h, L.S_M2, closed)))
             sw += ew * ew
             dw += (ws[b, i, L.S_WS] - omega[b, i]) ** 2
             wmax = ti.max(wmax, ti.abs(ws[b, i, L.S_WS]))
@@ -530,13 +660,13 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
             aw = par[b, L.P_ATOL] * wscale * ti.sqrt(ti.cast(n, ti.f64))
             err = ti.max(ti.sqrt(sx) / (rtol * ti.sqrt(dx) + ax), ti.sqrt(sw) / (rtol * ti.sqrt(dw) + aw))
             if par[b, L.P_ECHECK] > 0.0:
-                par[b, L.P_E1] = stage_energy(wv, ws, par, b, n, closed)
+                par[b, L.P_E1] = stage_energy(wv, ws, par, b, n, closed, feats)
         par[b, L.P_ERR] = err
 
 
 @ti.func
 def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
-                   ws: ti.template(), par: ti.template(), b0, b1, t_target):
+                   ws: ti.template(), par: ti.template(), b0, b1, t_target, feats: ti.template()):
     """Accept (commit the state, advance t and h) or reject; choose the next step."""
     n = x.shape[1]
     for b in range(b0, b1):
@@ -548,7 +678,10 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
             rise = False
             if adaptive and par[b, L.P_ECHECK] > 0.0:
                 e0 = par[b, L.P_E0]
-                rise = not (par[b, L.P_E1] <= e0 + ENERGY_RISE * ti.abs(e0) + 1e-300)
+                # a rise beyond round-off, or beyond rtol × what the last step dissipated (the
+                # scheme is not exactly energy-monotone while the rod moves fast)
+                allow = par[b, L.P_ERISE] * ti.abs(e0) + par[b, L.P_RTOL] * par[b, L.P_EDROP]
+                rise = not (par[b, L.P_E1] <= e0 + allow + 1e-300)
             if rise:
                 ok = False
                 par[b, L.P_DT_CEIL] = CEIL_DROP * dt
@@ -567,6 +700,7 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                     par[b, L.P_T] = par[b, L.P_T] + dt
                 # par[P_H] already holds h(t + dt)
                 par[b, L.P_NACC] += 1.0
+                par[b, L.P_EDROP] = ti.max(par[b, L.P_E0] - par[b, L.P_E1], 0.0)
                 if adaptive:
                     par[b, L.P_DT_CEIL] = ti.min(par[b, L.P_DT_CEIL] * CEIL_RELAX, par[b, L.P_DT_MAX])
                     new = dt * ti.min(ti.max(fac, SHRINK_MIN), GROW_MAX)
@@ -586,8 +720,11 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
             par[b, L.P_H] = par[b, L.P_H0]
     for b, i in ti.ndrange((b0, b1), n):
         if par[b, L.P_ACCEPT] > 0.0:
+            if ti.static(feats & L.F_OVERDAMPED):        # no velocity state: keep the step's mean velocity
+                v[b, i] = (wv[b, i, L.V_XS] - x[b, i]) / par[b, L.P_DT_TRY]
+            else:
+                v[b, i] = wv[b, i, L.V_VS]
             x[b, i] = wv[b, i, L.V_XS]
-            v[b, i] = wv[b, i, L.V_VS]
             omega[b, i] = ws[b, i, L.S_WS]
             spin[b, i] = ws[b, i, L.S_MS]
 
@@ -597,55 +734,55 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
 @ti.func
 def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
              ws: ti.template(), par: ti.template(), cells: ti.template(), b, t_target, max_attempts,
-             closed: ti.template(), contact: ti.template()):
+             closed: ti.template(), feats: ti.template()):
     """Rod b to t_target (or max_attempts attempts), loops serial."""
     k = 0
     while par[b, L.P_T] < t_target and k < max_attempts and par[b, L.P_FAIL] == 0.0:
-        attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed)
+        attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed, feats)
         for s in range(2):
-            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, contact)
-        error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed)
-        finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target)
+            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats)
+        error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed, feats)
+        finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, feats)
         k += 1
 
 
 @ti.kernel
 def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                   t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), contact: ti.template()):
+                   t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), feats: ti.template()):
     """Every rod to t_target (or max_attempts attempts each), every loop serial."""
     ti.loop_config(serialize=True)
     for b in range(x.shape[0]):
-        attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, contact)
+        attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, feats)
 
 
 @ti.kernel
 def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                 t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), contact: ti.template()):
+                 t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), feats: ti.template()):
     """The same with rods in parallel (one thread per rod, each with its own step)."""
     for b in range(x.shape[0]):
-        attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, contact)
+        attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, feats)
 
 
 @ti.kernel
 def begin_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, t_target: ti.f64,
-                   closed: ti.template()):
+                   closed: ti.template(), feats: ti.template()):
     """Parallel path (GPUs, very large rods): loops over (rod, node) in parallel,
     one banded solve per rod. An attempt is begin, stage 0, stage 1, finish."""
-    attempt_begin(x, v, omega, spin, wv, ws, par, 0, x.shape[0], t_target, closed)
+    attempt_begin(x, v, omega, spin, wv, ws, par, 0, x.shape[0], t_target, closed, feats)
 
 
 @ti.kernel
 def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                   s: ti.i32, closed: ti.template(), contact: ti.template()):
-    attempt_stage(x, v, omega, spin, wv, ws, par, cells, 0, x.shape[0], s, closed, contact)
+                   s: ti.i32, closed: ti.template(), feats: ti.template()):
+    attempt_stage(x, v, omega, spin, wv, ws, par, cells, 0, x.shape[0], s, closed, feats)
 
 
 @ti.kernel
 def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2,
-                    t_target: ti.f64, closed: ti.template()) -> ti.i32:
+                    t_target: ti.f64, closed: ti.template(), feats: ti.template()) -> ti.i32:
     """Estimate the error, commit the attempts; returns the number of rods still short of t_target."""
-    error_estimate(x, omega, ws, wv, par, 0, x.shape[0], x.shape[1], closed)
-    finish_attempt(x, v, omega, spin, wv, ws, par, 0, x.shape[0], t_target)
+    error_estimate(x, omega, ws, wv, par, 0, x.shape[0], x.shape[1], closed, feats)
+    finish_attempt(x, v, omega, spin, wv, ws, par, 0, x.shape[0], t_target, feats)
     left = 0
     for b in range(x.shape[0]):
         if par[b, L.P_T] < t_target and par[b, L.P_FAIL] == 0.0:

@@ -19,7 +19,7 @@ from .stage import INT2, SCA2, SCA3, VEC2, VEC3, evaluate_stage, load_stage, pro
 
 
 @ti.func
-def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), dt, s, b0, b1, closed: ti.template(), contact: ti.template()):
+def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), dt, s, b0, b1, closed: ti.template(), feats: ti.template()):
     """Stage s (0..3) of classical RK4 for rods b0..b1−1:
     k_s = f(y + c_s dt k_{s−1}), acc += w_s k_s."""
     n = x.shape[1]
@@ -32,7 +32,7 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
         c = 1.0
     first = s == 0
     load_stage(x, v, omega, spin, wv, ws, b0, b1, n, c * dt, first)
-    evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, contact)
+    evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         keep = 0.0 if first else 1.0
         wv[b, i, L.V_AX] = keep * wv[b, i, L.V_AX] + w * wv[b, i, L.V_KX]
@@ -56,32 +56,32 @@ def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
 
 @ti.kernel
 def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                   dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
+                   dt: ti.f64, nsteps: ti.i32, closed: ti.template(), feats: ti.template()):
     """n RK4 steps in one launch, every loop serial."""
     ti.loop_config(serialize=True)
     for _ in range(nsteps):
         for s in range(4):
-            rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, contact)
+            rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, feats)
         rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
 
 
 @ti.kernel
 def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                 dt: ti.f64, nsteps: ti.i32, closed: ti.template(), contact: ti.template()):
+                 dt: ti.f64, nsteps: ti.i32, closed: ti.template(), feats: ti.template()):
     """n RK4 steps in one launch, rods in parallel (one thread per rod, every
     loop within a rod serial): ensembles on a multi-core CPU or a GPU."""
     for b in range(x.shape[0]):
         for _ in range(nsteps):
             for s in range(4):
-                rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, b, b + 1, closed, contact)
+                rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, b, b + 1, closed, feats)
             rk4_finish(x, v, omega, spin, wv, ws, par, dt, b, b + 1, closed)
 
 
 @ti.kernel
 def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                   dt: ti.f64, s: ti.i32, closed: ti.template(), contact: ti.template()):
+                   dt: ti.f64, s: ti.i32, closed: ti.template(), feats: ti.template()):
     """One RK4 stage with parallel loops over (rod, node)."""
-    rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, contact)
+    rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, feats)
 
 
 @ti.kernel

@@ -25,7 +25,7 @@ import taichi as ti
 from .. import contact as C
 from .. import layout as L
 from ..elastic import geometric_twist_rate, vertex_gradients
-from ..tridiagonal import _inv_mass, constraint_force, factor_lean, node_mass, solve_lean, solve_rod
+from ..tridiagonal import _inv_mass, constraint_force, factor_lean, mobility, node_mass, solve_lean, solve_rod
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -70,7 +70,40 @@ def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.templat
 
 
 @ti.func
-def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
+@ti.func
+def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
+    """Unit tangent at node i: the normalised sum of its edges' (an open rod's
+    end node: its edge's)."""
+    ne = n if ti.static(closed) else n - 1
+    t = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(closed) or i < ne:
+        t += wv[b, i, L.V_T]
+    if ti.static(closed) or i > 0:
+        im = i - 1
+        if ti.static(closed):
+            if im < 0:
+                im += n
+        t += wv[b, im, L.V_T]
+    return t.normalized()
+
+
+@ti.func
+def drag_and_load(wv: ti.template(), par: ti.template(), b, i, n, mu, vel, closed: ti.template(),
+                  feats: ti.template()):
+    """−η1 μ [v − (1 − ζ∥/ζ⊥)(n·v)n] (resistive-force drag, isotropic without
+    F_ANISO) + μ f_body (F_BODY)."""
+    f = -par[b, L.P_ETA1] * mu * vel
+    if ti.static(feats & L.F_ANISO):
+        nt = node_tangent(wv, b, i, n, closed)
+        f += par[b, L.P_ETA1] * mu * (1.0 - par[b, L.P_TRATIO]) * nt.dot(vel) * nt
+    if ti.static(feats & L.F_BODY):
+        f += mu * ti.Vector([par[b, L.P_FX], par[b, L.P_FY], par[b, L.P_FZ]])
+    return f
+
+
+@ti.func
+def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(),
+                   feats: ti.template()):
     """Vertex gradients → edge gradients → node forces q (no tension)."""
     ne = n if ti.static(closed) else n - 1
     for b, i in ti.ndrange((b0, b1), n):
@@ -102,7 +135,10 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
             f += wv[b, i, L.V_DE]
         if ti.static(closed) or i > 0:
             f -= wv[b, (i - 1 + n) % n, L.V_DE]
-        f -= par[b, L.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, L.V_VS]
+        if ti.static(feats & (L.F_ANISO | L.F_BODY)):
+            f += drag_and_load(wv, par, b, i, n, node_mass(h, i, n, closed), wv[b, i, L.V_VS], closed, feats)
+        else:   # the paper's isotropic drag, exactly as it always was computed
+            f -= par[b, L.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, L.V_VS]
         wv[b, i, L.V_Q] = f
 
 
@@ -145,12 +181,12 @@ def twist_rates(ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: t
 
 
 @ti.func
-def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n, cdt, closed: ti.template(), contact: ti.template()):
+def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n, cdt, closed: ti.template(), feats: ti.template()):
     """All stage derivatives from the stage inputs in V_XS, V_VS, S_WS, S_MS."""
     compute_edges(wv, ws, b0, b1, n, closed)
     project_stage_velocity(wv, ws, par, b0, b1, n, cdt, closed)
-    elastic_forces(wv, ws, par, b0, b1, n, cdt, closed)
-    if ti.static(contact):
+    elastic_forces(wv, ws, par, b0, b1, n, cdt, closed, feats)
+    if ti.static(feats & L.F_CONTACT):
         C.contact_forces(wv, ws, par, cells, b0, b1, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
@@ -181,8 +217,9 @@ def _nb(i, n, d, closed: ti.template()):
 
 
 @ti.func
-def compute_edges_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
-    """e_j, l_j, 1/l_j, t_j; 1/h per rod; the tension matrix factored."""
+def compute_edges_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                       feats: ti.template()):
+    """e_j, l_j, 1/l_j, t_j; 1/h per rod; the constraint matrix factored."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), ne):
         e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
@@ -194,12 +231,16 @@ def compute_edges_lean(wv: ti.template(), ws: ti.template(), par: ti.template(),
         wv[b, j, L.V_T] = e * il
     for b in range(b0, b1):
         par[b, L.P_IH] = 1.0 / par[b, L.P_H]
-        factor_lean(wv, ws, par, b, n, closed)
+        factor_lean(wv, ws, par, b, n, closed, feats)
 
 
 @ti.func
-def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
-    """`elastic_forces` with the inverse lengths and the fused scatter."""
+def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                        feats: ti.template()):
+    """`elastic_forces` with the inverse lengths and the fused scatter; no drag
+    in the overdamped model (it is the mobility there). The geometric twist
+    rate is left at 0: the implicit integrator adds the geometric twist of each
+    stage exactly instead."""
     ne = n if ti.static(closed) else n - 1
     for b, i in ti.ndrange((b0, b1), n):
         g0 = ti.Vector([0.0, 0.0, 0.0])
@@ -207,7 +248,6 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
         geo = 0.0
         if ti.static(closed) or (i > 0 and i < n - 1):
             im = _nb(i, n, -1, closed)
-            ip = _nb(i, n, 1, closed)
             ih = par[b, L.P_IH]
             e0 = wv[b, im, L.V_E]
             e1 = wv[b, i, L.V_E]
@@ -224,9 +264,6 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
             half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
             g0 += (half * il0) * kb
             g1 += (half * il1) * kb
-            de0 = wv[b, i, L.V_VS] - wv[b, im, L.V_VS]
-            de1 = wv[b, ip, L.V_VS] - wv[b, i, L.V_VS]
-            geo = 0.5 * ih * (il0 * kb.dot(de0) + il1 * kb.dot(de1))
         wv[b, i, L.V_G0] = g0
         wv[b, i, L.V_G1] = g1
         ws[b, i, L.S_GEO] = geo
@@ -237,24 +274,34 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
         if ti.static(closed) or i > 0:           # edge i−1
             f -= wv[b, _nb(i, n, -1, closed), L.V_G1] + wv[b, i, L.V_G0]
         mu = 1.0 / _inv_mass(par[b, L.P_IH], i, n, closed)
-        wv[b, i, L.V_Q] = f - par[b, L.P_ETA1] * mu * wv[b, i, L.V_VS]
+        if ti.static(feats & L.F_OVERDAMPED):
+            if ti.static(feats & L.F_BODY):
+                f += mu * ti.Vector([par[b, L.P_FX], par[b, L.P_FY], par[b, L.P_FZ]])
+        else:
+            f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, L.V_VS], closed, feats)
+        wv[b, i, L.V_Q] = f
 
 
 @ti.func
 def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
-                                  closed: ti.template()):
-    """`tension_and_acceleration` with the factored matrix."""
+                                  closed: ti.template(), feats: ti.template()):
+    """`tension_and_acceleration` with the factored matrix. Overdamped: the
+    tension makes the velocity ẋ = M(q + tension forces) meet the constraint
+    t_j·(ẋ_{j+1} − ẋ_j) = r h, and V_KX holds ẋ (V_KV is unused)."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), ne):
-        ih = par[b, L.P_IH]
         r = par[b, L.P_R]
         jp = _nb(j, n, 1, closed)
         t = wv[b, j, L.V_T]
-        de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
-        dperp = de - de.dot(t) * t
-        g = r * r * par[b, L.P_H] - dperp.dot(dperp) * ws[b, j, L.S_IL]
-        dq = wv[b, jp, L.V_Q] * _inv_mass(ih, jp, n, closed) - wv[b, j, L.V_Q] * _inv_mass(ih, j, n, closed)
-        ws[b, j, L.S_RHS] = g - t.dot(dq)
+        dq = (mobility(wv, par, b, jp, n, wv[b, jp, L.V_Q], closed, feats)
+              - mobility(wv, par, b, j, n, wv[b, j, L.V_Q], closed, feats))
+        if ti.static(feats & L.F_OVERDAMPED):
+            ws[b, j, L.S_RHS] = r * par[b, L.P_H] - t.dot(dq)
+        else:
+            de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
+            dperp = de - de.dot(t) * t
+            g = r * r * par[b, L.P_H] - dperp.dot(dperp) * ws[b, j, L.S_IL]
+            ws[b, j, L.S_RHS] = g - t.dot(dq)
     for b in range(b0, b1):
         solve_lean(ws, par, b, n, closed)
     for b, i in ti.ndrange((b0, b1), n):
@@ -265,39 +312,57 @@ def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.
         if ti.static(closed) or i > 0:
             im = _nb(i, n, -1, closed)
             f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
-        wv[b, i, L.V_KV] = f * _inv_mass(par[b, L.P_IH], i, n, closed)
-        wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
+        if ti.static(feats & L.F_OVERDAMPED):
+            wv[b, i, L.V_KX] = mobility(wv, par, b, i, n, f, closed, feats)
+        else:
+            wv[b, i, L.V_KV] = f * _inv_mass(par[b, L.P_IH], i, n, closed)
+            wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
 
 
 @ti.func
-def twist_rates_lean(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+def twist_rates_lean(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
+    """Inertial: ṁ, ω̇ as `twist_rates`. Overdamped: torque balance ζ_r m = ω_s
+    (C = 1) and ω̇ = m_s + κB·Ṫ − rω, a diffusion equation (the geometric rate
+    is not formed here: the implicit integrator adds it exactly)."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), n):
         ih = par[b, L.P_IH]
         km = 0.0
         if ti.static(closed) or j < ne:
-            km = (ws[b, _nb(j, n, 1, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
+            dw = (ws[b, _nb(j, n, 1, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih
+            if ti.static(feats & L.F_OVERDAMPED):
+                km = dw / par[b, L.P_ZROT]
+            else:
+                km = dw - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
         ws[b, j, L.S_KM] = km
+    for b, j in ti.ndrange((b0, b1), n):
+        ih = par[b, L.P_IH]
         kw = 0.0
         if ti.static(closed) or (j > 0 and j < n - 1):
-            kw = ((ws[b, j, L.S_MS] - ws[b, _nb(j, n, -1, closed), L.S_MS]) * ih + ws[b, j, L.S_GEO]
-                  - par[b, L.P_R] * ws[b, j, L.S_WS])
+            m = ws[b, j, L.S_MS]
+            mm = ws[b, _nb(j, n, -1, closed), L.S_MS]
+            if ti.static(feats & L.F_OVERDAMPED):
+                m = ws[b, j, L.S_KM]
+                mm = ws[b, _nb(j, n, -1, closed), L.S_KM]
+            kw = (m - mm) * ih + ws[b, j, L.S_GEO] - par[b, L.P_R] * ws[b, j, L.S_WS]
         ws[b, j, L.S_KW] = kw
 
 
 @ti.func
 def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n,
-                        closed: ti.template(), contact: ti.template()):
+                        closed: ti.template(), feats: ti.template()):
     """The stage derivatives like `evaluate_stage` at h = P_H, for a stage
-    velocity that is already on the constraint (it is not projected again)."""
-    compute_edges_lean(wv, ws, par, b0, b1, n, closed)
-    elastic_forces_lean(wv, ws, par, b0, b1, n, closed)
-    if ti.static(contact):
-        C.contact_forces(wv, ws, par, cells, b0, b1, n, closed)
+    velocity that is already on the constraint (it is not projected again),
+    without the geometric twist rate (see `elastic_forces_lean`).
+    Overdamped: V_KX = ẋ from the forces at V_XS, S_WS (V_VS is unused)."""
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
+    elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats)
+    if ti.static(feats & L.F_CONTACT):
+        C.contact_forces(wv, ws, par, cells, b0, b1, n, closed, True)
         for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
-    tension_and_acceleration_lean(wv, ws, par, b0, b1, n, closed)
-    twist_rates_lean(ws, par, b0, b1, n, closed)
+    tension_and_acceleration_lean(wv, ws, par, b0, b1, n, closed, feats)
+    twist_rates_lean(ws, par, b0, b1, n, closed, feats)
 
 
 @ti.func
@@ -353,13 +418,13 @@ def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: 
 # -- kernels every integrator shares ----------------------------------------------
 @ti.kernel
 def evaluate(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-             closed: ti.template(), contact: ti.template()):
+             closed: ti.template(), feats: ti.template()):
     """Stage derivatives, forces and tension at the current state (no step)."""
     ti.loop_config(serialize=True)
     for _ in range(1):
         n = x.shape[1]
         load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
-        evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, contact)
+        evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, feats)
 
 
 @ti.kernel
@@ -373,7 +438,7 @@ def project(x: VEC2, v: VEC2, omega: SCA2, wv: VEC3, ws: SCA3, par: SCA2, iterat
 
 @ti.kernel
 def evaluate_repeat(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                    k: ti.i32, closed: ti.template(), contact: ti.template(), lean: ti.template()):
+                    k: ti.i32, closed: ti.template(), feats: ti.template(), lean: ti.template()):
     """k evaluations of the right-hand side at the current state in one launch
     (benchmarks: the cost of one force evaluation without the launch; `lean`:
     the implicit integrator's)."""
@@ -382,6 +447,20 @@ def evaluate_repeat(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA
         n = x.shape[1]
         load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
         if ti.static(lean):
-            evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, contact)
+            evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats)
         else:
-            evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, contact)
+            evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, feats)
+
+
+@ti.kernel
+def evaluate_overdamped(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
+                        closed: ti.template(), feats: ti.template()):
+    """Forces, tension and the velocity ẋ (into v) of the overdamped model at the
+    current state (no step)."""
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        n = x.shape[1]
+        load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
+        evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats)
+        for b, i in ti.ndrange(x.shape[0], n):
+            v[b, i] = wv[b, i, L.V_KX]

@@ -1,0 +1,226 @@
+"""Physical units: a scene's [physical] section → the nondimensional model.
+
+A scene may describe a filament in water in physical quantities (strings
+with units, e.g. ``"336 bp"``, ``"50 nm"``, ``"0.89 mPa s"``, ``"298 K"``).
+They are converted once, before any kernel compiles, into the internal
+units of the overdamped model:
+
+- length unit ℓ = contour length / rod.length (rod.length is 2π unless set),
+- energy·length unit C (the twist stiffness): C = 1, A = 1/Γ,
+  Γ = C/A = twist over bending persistence length,
+- time unit τ = ζ⊥ ℓ⁴/C (so ζ⊥ = 1: bending relaxation of a wavelength 2πℓ
+  takes ~τ),
+- drag per length from slender-body theory at leading order in 1/ln(L/a)
+  (Batchelor 1970; the resistive-force coefficients of Gray & Hancock 1955):
+  ζ⊥ = 4πμ/(ln(L/a) + 0.5), ζ∥ = ζ⊥/2, and the rotational drag of a cylinder
+  spinning about its axis ζ_r = 4πμa² (a the hydrodynamic radius),
+- closed DNA: the supercoiling density σ gives the excess linking number
+  ΔLk = σ·Lk0, Lk0 = bp/10.5, which starts as twist (ω0 = 0 measures twist
+  from the relaxed double helix).
+
+`convert(raw)` rewrites a raw scene dict in place (the derived keys are set,
+and a derived key the scene also sets must agree) and returns a `Units`
+record; `Units` turns nondimensional times and lengths back into seconds and
+metres for the outputs.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from .errors import SceneError
+
+KB = 1.380649e-23           # J/K
+BP_LENGTH = 0.34e-9         # m per base pair (B-DNA rise)
+BP_PER_TURN = 10.5          # relaxed B-DNA helical repeat
+
+LENGTH = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "μm": 1e-6, "nm": 1e-9, "A": 1e-10, "Å": 1e-10}
+TIME = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "μs": 1e-6, "ns": 1e-9, "ps": 1e-12}
+VISCOSITY = {"Pa s": 1.0, "mPa s": 1e-3, "cP": 1e-3, "P": 0.1}
+STIFFNESS = {"J m": 1.0, "N m^2": 1.0, "N m2": 1.0, "pN nm^2": 1e-12 * 1e-18, "pN nm2": 1e-12 * 1e-18,
+             "kT nm": None}      # kT nm: needs the temperature
+TEMPERATURE = {"K": 0.0, "C": 273.15, "°C": 273.15}
+
+_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
+
+
+def _split(key: str, value) -> tuple[float, str]:
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise SceneError(key, f"expected a quantity with a unit such as \"50 nm\", got {value!r}")
+    if isinstance(value, (int, float)):
+        return float(value), ""
+    m = _NUMBER.match(value)
+    if not m:
+        raise SceneError(key, f"expected a number followed by a unit (e.g. \"50 nm\"), got {value!r}")
+    unit = " ".join(m.group(2).replace("*", " ").replace("·", " ").split())
+    return float(m.group(1)), unit
+
+
+def _quantity(key: str, value, table: dict, what: str, positive: bool = True) -> float:
+    x, unit = _split(key, value)
+    if unit not in table:
+        raise SceneError(key, f"unknown unit {unit!r} for {what}: expected one of "
+                              f"{', '.join(u for u in table if table[u] is not None or u == 'kT nm')}")
+    if positive and not (x > 0 and math.isfinite(x)):
+        raise SceneError(key, f"expected a positive {what}, got {value!r}")
+    return x * table[unit] if table[unit] is not None else x
+
+
+def length(key: str, value, allow_bp: bool = False) -> tuple[float, float | None]:
+    """(metres, base pairs or None)."""
+    x, unit = _split(key, value)
+    if allow_bp and unit == "bp":
+        if not x > 0:
+            raise SceneError(key, f"expected a positive length, got {value!r}")
+        return x * BP_LENGTH, x
+    return _quantity(key, value, LENGTH, "a length" + (" (or bp)" if allow_bp else "")), None
+
+
+def temperature(key: str, value) -> float:
+    x, unit = _split(key, value)
+    if unit not in TEMPERATURE:
+        raise SceneError(key, f"unknown unit {unit!r} for a temperature: expected K or °C")
+    t = x + TEMPERATURE[unit]
+    if not t > 0:
+        raise SceneError(key, f"expected a temperature above absolute zero, got {value!r}")
+    return t
+
+
+def stiffness(key: str, value, kT: float) -> float:
+    x, unit = _split(key, value)
+    if unit == "kT nm":
+        if not x > 0:
+            raise SceneError(key, f"expected a positive stiffness, got {value!r}")
+        return x * kT * 1e-9
+    return _quantity(key, value, STIFFNESS, "a stiffness (energy × length)")
+
+
+@dataclass(frozen=True)
+class Units:
+    """The conversion a [physical] section defined (SI units)."""
+
+    length_m: float          # ℓ
+    time_s: float            # τ
+    energy_length_Jm: float  # C
+    kT_J: float
+    gamma: float             # Γ = C/A
+    zeta_perp: float         # N s/m²
+    zeta_par: float
+    zeta_rot: float          # N s
+    base_pairs: float | None
+
+    def describe(self) -> str:
+        return (f"length unit ℓ = {self.length_m * 1e9:.4g} nm, time unit τ = ζ⊥ℓ⁴/C = {self.time_s * 1e6:.4g} µs, "
+                f"Γ = C/A = {self.gamma:.4g}, C = {self.energy_length_Jm / self.kT_J * 1e9:.4g} kT·nm, "
+                f"ζ⊥ = {self.zeta_perp:.4g} N s/m², ζ∥/ζ⊥ = {self.zeta_par / self.zeta_perp:.3g}, "
+                f"ζ_r = {self.zeta_rot:.4g} N s (nondimensional {self.zeta_rot / (self.zeta_perp * self.length_m ** 2):.4g})")
+
+
+# physical keys → what they set (for the conflict messages)
+DERIVED = {
+    "material.gamma": "physical.bending_persistence and physical.twist_persistence",
+    "drag.eta1": "physical.viscosity (the time unit makes ζ⊥ = 1)",
+    "drag.tangential_ratio": "physical (slender-body drag: ζ∥/ζ⊥ = 1/2)",
+    "drag.rotational": "physical.viscosity and physical.hydrodynamic_radius",
+    "contact.radius": "physical.radius",
+    "twist.total": "physical.supercoiling",
+    "run.t_end": "physical.t_end",
+    "run.output_interval": "physical.output_interval",
+}
+
+
+def convert(raw: dict) -> Units | None:
+    """Apply a raw scene's [physical] section (if any) to its other sections."""
+    phys = raw.get("physical")
+    if phys is None:
+        return None
+    if not isinstance(phys, dict):
+        raise SceneError("physical", f"expected a table [physical], got {phys!r}")
+    phys = {k: v for k, v in phys.items() if v is not None}
+    if not phys:                          # an empty [physical] table: a nondimensional scene
+        return None
+    known = {"contour_length", "bending_persistence", "bending_stiffness", "twist_persistence", "twist_stiffness",
+             "radius", "hydrodynamic_radius", "viscosity", "temperature", "supercoiling", "t_end", "output_interval"}
+    for k in phys:
+        if k not in known:
+            import difflib
+            close = difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.6)
+            raise SceneError("physical." + k, "unknown key" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    for k, v in phys.items():
+        if isinstance(v, bool) or not isinstance(v, (str, int, float)):
+            raise SceneError("physical." + k, f"expected a quantity with a unit (e.g. \"50 nm\"), got {v!r}")
+    model = raw.get("model", {}) if isinstance(raw.get("model", {}), dict) else {}
+    if model.get("dynamics", "inertial") != "overdamped":
+        raise SceneError("physical", "physical units need model.dynamics = \"overdamped\" (the inertial model is "
+                                     "the paper's nondimensional one)")
+    p = "physical."
+    if "contour_length" not in phys:
+        raise SceneError(p + "contour_length", "missing: the filament's contour length (nm, µm or bp)")
+    L, bp = length(p + "contour_length", phys["contour_length"], allow_bp=True)
+    T = temperature(p + "temperature", phys.get("temperature", "298.15 K"))
+    kT = KB * T
+
+    def stiff(name):
+        pers, direct = f"{name}_persistence", f"{name}_stiffness"
+        if (pers in phys) == (direct in phys):
+            raise SceneError(p + pers, f"expected exactly one of physical.{pers} and physical.{direct}")
+        if pers in phys:
+            return length(p + pers, phys[pers])[0] * kT
+        return stiffness(p + direct, phys[direct], kT)
+
+    A = stiff("bending")
+    C = stiff("twist")
+    if "radius" not in phys:
+        raise SceneError(p + "radius", "missing: the filament radius (its contact radius, e.g. \"2 nm\")")
+    a_contact = length(p + "radius", phys["radius"])[0]
+    a_hydro = length(p + "hydrodynamic_radius", phys.get("hydrodynamic_radius", phys["radius"]))[0]
+    mu = _quantity(p + "viscosity", phys.get("viscosity", "0.89 mPa s"), VISCOSITY, "a viscosity")
+    if not L > 2.0 * a_hydro:
+        raise SceneError(p + "contour_length", "expected a filament much longer than its radius")
+    rod = raw.setdefault("rod", {}) if isinstance(raw.get("rod", {}), dict) else {}
+    length_nd = float(rod.get("length", 2.0 * math.pi)) if isinstance(rod.get("length", 0.0), (int, float)) else 2.0 * math.pi
+    ell = L / length_nd
+    zeta_perp = 4.0 * math.pi * mu / (math.log(L / a_hydro) + 0.5)
+    zeta_par = 0.5 * zeta_perp
+    zeta_rot = 4.0 * math.pi * mu * a_hydro ** 2
+    tau = zeta_perp * ell ** 4 / C
+    units = Units(length_m=ell, time_s=tau, energy_length_Jm=C, kT_J=kT, gamma=C / A, zeta_perp=zeta_perp,
+                  zeta_par=zeta_par, zeta_rot=zeta_rot, base_pairs=bp)
+    derived = {
+        "material.gamma": C / A,
+        "drag.eta1": 1.0,
+        "drag.tangential_ratio": zeta_par / zeta_perp,
+        "drag.rotational": zeta_rot / (zeta_perp * ell ** 2),
+        "contact.radius": a_contact / ell,
+    }
+    if "supercoiling" in phys:
+        sigma = phys["supercoiling"]
+        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not math.isfinite(sigma):
+            raise SceneError(p + "supercoiling", f"expected a number (the supercoiling density σ), got {sigma!r}")
+        if rod.get("topology", "closed") != "closed":
+            raise SceneError(p + "supercoiling", "only applies to a closed rod (a DNA circle)")
+        nbp = bp if bp is not None else L / BP_LENGTH
+        derived["twist.total"] = float(sigma) * nbp / BP_PER_TURN
+    for key in ("t_end", "output_interval"):
+        if key in phys:
+            x, unit = _split(p + key, phys[key])
+            if unit not in TIME or not x > 0:
+                raise SceneError(p + key, f"expected a positive duration with a unit ({', '.join(TIME)}), "
+                                          f"got {phys[key]!r}")
+            derived[f"run.{key}"] = x * TIME[unit] / tau
+    for dotted, value in derived.items():
+        sec, k = dotted.split(".")
+        table = raw.setdefault(sec, {})
+        if not isinstance(table, dict):
+            continue                       # the schema check reports the non-table
+        if k in table and table[k] != value:
+            given = table[k]
+            same = isinstance(given, (int, float)) and not isinstance(given, bool) and math.isclose(
+                float(given), value, rel_tol=1e-12, abs_tol=0.0)
+            if not same:
+                raise SceneError(dotted, f"set by {DERIVED[dotted]} to {value:.6g}; remove it or make it agree, "
+                                         f"got {given!r}")
+        table[k] = value
+    return units
