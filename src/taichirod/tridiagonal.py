@@ -140,7 +140,9 @@ def _inv_mass(ih, i, n, closed: ti.template()):
 
 
 @ti.func
-def _node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
+def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
+    """Unit tangent at node i: the normalised sum of its edges' (an open rod's
+    end node: its edge's)."""
     ne = n if ti.static(closed) else n - 1
     t = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or i < ne:
@@ -162,7 +164,7 @@ def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.templ
     if ti.static(feats & L.F_OVERDAMPED):
         r = r / par[b, L.P_ETA1]
         if ti.static(feats & L.F_ANISO):
-            nt = _node_tangent(wv, b, i, n, closed)
+            nt = node_tangent(wv, b, i, n, closed)
             r += (1.0 / par[b, L.P_TRATIO] - 1.0) * nt.dot(r) * nt
     return r
 

@@ -29,33 +29,43 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from decimal import Decimal
 
 from .errors import SceneError
 
+# Values are read as decimals and scaled by exact decimal unit factors, then
+# rounded to a float once: the same quantity in other units ("114.24 nm",
+# "0.11424 um", "336 bp") gives the very same float, and so the same run bit
+# for bit.
 KB = 1.380649e-23           # J/K
-BP_LENGTH = 0.34e-9         # m per base pair (B-DNA rise)
+BP_LENGTH = Decimal("0.34e-9")   # m per base pair (B-DNA rise)
 BP_PER_TURN = 10.5          # relaxed B-DNA helical repeat
 
-LENGTH = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "μm": 1e-6, "nm": 1e-9, "A": 1e-10, "Å": 1e-10}
-TIME = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "μs": 1e-6, "ns": 1e-9, "ps": 1e-12}
-VISCOSITY = {"Pa s": 1.0, "mPa s": 1e-3, "cP": 1e-3, "P": 0.1}
-STIFFNESS = {"J m": 1.0, "N m^2": 1.0, "N m2": 1.0, "pN nm^2": 1e-12 * 1e-18, "pN nm2": 1e-12 * 1e-18,
+_D = Decimal
+LENGTH = {"m": _D(1), "mm": _D("1e-3"), "um": _D("1e-6"), "µm": _D("1e-6"), "μm": _D("1e-6"), "nm": _D("1e-9"),
+          "A": _D("1e-10"), "Å": _D("1e-10")}
+TIME = {"s": _D(1), "ms": _D("1e-3"), "us": _D("1e-6"), "µs": _D("1e-6"), "μs": _D("1e-6"), "ns": _D("1e-9"),
+        "ps": _D("1e-12")}
+VISCOSITY = {"Pa s": _D(1), "mPa s": _D("1e-3"), "cP": _D("1e-3"), "P": _D("0.1")}
+STIFFNESS = {"J m": _D(1), "N m^2": _D(1), "N m2": _D(1), "pN nm^2": _D("1e-30"), "pN nm2": _D("1e-30"),
              "kT nm": None}      # kT nm: needs the temperature
-TEMPERATURE = {"K": 0.0, "C": 273.15, "°C": 273.15}
+TEMPERATURE = {"K": _D(0), "C": _D("273.15"), "°C": _D("273.15")}
 
 _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
 
 
-def _split(key: str, value) -> tuple[float, str]:
+def _split(key: str, value) -> tuple[Decimal, str]:
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise SceneError(key, f"expected a quantity with a unit such as \"50 nm\", got {value!r}")
     if isinstance(value, (int, float)):
-        return float(value), ""
+        if not math.isfinite(value):
+            raise SceneError(key, f"expected a finite number, got {value!r}")
+        return Decimal(repr(value)), ""
     m = _NUMBER.match(value)
     if not m:
         raise SceneError(key, f"expected a number followed by a unit (e.g. \"50 nm\"), got {value!r}")
     unit = " ".join(m.group(2).replace("*", " ").replace("·", " ").split())
-    return float(m.group(1)), unit
+    return Decimal(m.group(1)), unit
 
 
 def _quantity(key: str, value, table: dict, what: str, positive: bool = True) -> float:
@@ -63,19 +73,20 @@ def _quantity(key: str, value, table: dict, what: str, positive: bool = True) ->
     if unit not in table:
         raise SceneError(key, f"unknown unit {unit!r} for {what}: expected one of "
                               f"{', '.join(u for u in table if table[u] is not None or u == 'kT nm')}")
-    if positive and not (x > 0 and math.isfinite(x)):
+    if positive and not x > 0:
         raise SceneError(key, f"expected a positive {what}, got {value!r}")
-    return x * table[unit] if table[unit] is not None else x
+    return float(x * table[unit]) if table[unit] is not None else float(x)
 
 
-def length(key: str, value, allow_bp: bool = False) -> tuple[float, float | None]:
-    """(metres, base pairs or None)."""
+def length(key: str, value, allow_bp: bool = False) -> tuple[float, float]:
+    """(metres, base pairs at 0.34 nm each)."""
     x, unit = _split(key, value)
     if allow_bp and unit == "bp":
         if not x > 0:
             raise SceneError(key, f"expected a positive length, got {value!r}")
-        return x * BP_LENGTH, x
-    return _quantity(key, value, LENGTH, "a length" + (" (or bp)" if allow_bp else "")), None
+        return float(x * BP_LENGTH), float(x)
+    metres = _quantity(key, value, LENGTH, "a length" + (" (or bp)" if allow_bp else ""))
+    return metres, float(x * LENGTH[unit] / BP_LENGTH)
 
 
 def temperature(key: str, value) -> float:
@@ -85,7 +96,7 @@ def temperature(key: str, value) -> float:
     t = x + TEMPERATURE[unit]
     if not t > 0:
         raise SceneError(key, f"expected a temperature above absolute zero, got {value!r}")
-    return t
+    return float(t)
 
 
 def stiffness(key: str, value, kT: float) -> float:
@@ -93,7 +104,7 @@ def stiffness(key: str, value, kT: float) -> float:
     if unit == "kT nm":
         if not x > 0:
             raise SceneError(key, f"expected a positive stiffness, got {value!r}")
-        return x * kT * 1e-9
+        return float(x * Decimal("1e-9")) * kT
     return _quantity(key, value, STIFFNESS, "a stiffness (energy × length)")
 
 
@@ -109,7 +120,7 @@ class Units:
     zeta_perp: float         # N s/m²
     zeta_par: float
     zeta_rot: float          # N s
-    base_pairs: float | None
+    base_pairs: float
 
     def describe(self) -> str:
         return (f"length unit ℓ = {self.length_m * 1e9:.4g} nm, time unit τ = ζ⊥ℓ⁴/C = {self.time_s * 1e6:.4g} µs, "
@@ -201,15 +212,14 @@ def convert(raw: dict) -> Units | None:
             raise SceneError(p + "supercoiling", f"expected a number (the supercoiling density σ), got {sigma!r}")
         if rod.get("topology", "closed") != "closed":
             raise SceneError(p + "supercoiling", "only applies to a closed rod (a DNA circle)")
-        nbp = bp if bp is not None else L / BP_LENGTH
-        derived["twist.total"] = float(sigma) * nbp / BP_PER_TURN
+        derived["twist.total"] = float(sigma) * bp / BP_PER_TURN
     for key in ("t_end", "output_interval"):
         if key in phys:
             x, unit = _split(p + key, phys[key])
             if unit not in TIME or not x > 0:
                 raise SceneError(p + key, f"expected a positive duration with a unit ({', '.join(TIME)}), "
                                           f"got {phys[key]!r}")
-            derived[f"run.{key}"] = x * TIME[unit] / tau
+            derived[f"run.{key}"] = float(x * TIME[unit]) / tau
     for dotted, value in derived.items():
         sec, k = dotted.split(".")
         table = raw.setdefault(sec, {})

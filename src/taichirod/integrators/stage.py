@@ -25,7 +25,7 @@ import taichi as ti
 from .. import contact as C
 from .. import layout as L
 from ..elastic import geometric_twist_rate, vertex_gradients
-from ..tridiagonal import _inv_mass, constraint_force, factor_lean, mobility, node_mass, solve_lean, solve_rod
+from ..tridiagonal import _inv_mass, constraint_force, factor_lean, mobility, node_mass, node_tangent, solve_lean, solve_rod
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -67,24 +67,6 @@ def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.templat
     for b, i in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(h, i, n, closed)
-
-
-@ti.func
-@ti.func
-def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
-    """Unit tangent at node i: the normalised sum of its edges' (an open rod's
-    end node: its edge's)."""
-    ne = n if ti.static(closed) else n - 1
-    t = ti.Vector([0.0, 0.0, 0.0])
-    if ti.static(closed) or i < ne:
-        t += wv[b, i, L.V_T]
-    if ti.static(closed) or i > 0:
-        im = i - 1
-        if ti.static(closed):
-            if im < 0:
-                im += n
-        t += wv[b, im, L.V_T]
-    return t.normalized()
 
 
 @ti.func
