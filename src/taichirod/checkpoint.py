@@ -32,7 +32,7 @@ from .errors import UserError
 
 CHECKPOINT_NAME = "checkpoint.npz"
 FORMAT = "taichirod-checkpoint"
-FORMAT_VERSION = 2          # 2: the implicit integrator's state in `par`, `t` stored
+FORMAT_VERSION = 3          # 2: the implicit integrator's state in `par`, `t` stored; 3: [ends] slots in `par`
 
 # why a checkpoint was written
 PERIODIC, FINAL, INTERRUPT, BLOWUP, INITIAL = "periodic", "final", "interrupt", "blowup", "initial"
@@ -105,6 +105,9 @@ def load_checkpoint(path) -> Checkpoint:
             if int(meta.get("version", -1)) > FORMAT_VERSION:
                 raise ValueError(f"checkpoint format version {meta['version']} is newer than this "
                                  f"taichirod ({FORMAT_VERSION})")
+            if int(meta.get("version", -1)) < FORMAT_VERSION:
+                raise ValueError(f"checkpoint format version {meta.get('version')} is older than this "
+                                 f"taichirod's ({FORMAT_VERSION}): its parameter layout differs; rerun without --resume")
             state = {k: z[f"state.{k}"][()] for k in meta["state_keys"]}
     except UserError:
         raise

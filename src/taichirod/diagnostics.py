@@ -8,7 +8,12 @@ t, Tw, Wr, Lk, energy, kinetic, spin, bending, twist, length, edge_error,
 max_tension, contact_energy, min_distance, dt (the step in use), steps
 (steps taken so far), rejected (attempts the adaptive step control rejected),
 t_s, length_m (physical time in s and contour length in m of a scene in
-physical units, NaN otherwise).
+physical units, NaN otherwise), end_force_{x,y,z}{0,1} (the force on the rod
+at its start (0) and end (1): a held end's reaction, a free end's applied
+load), end_moment0/1 (the twisting moment C(ω − ω0) at each end), extension
+(end-to-end distance); NaN on closed rods. With the start clamped, Wr is
+Fuller's writhe relative to the start clamp's tangent and Lk = Tw + Wr (a
+topological invariant while the far end's tangent is held too).
 """
 
 from __future__ import annotations
@@ -17,10 +22,12 @@ import math
 
 import numpy as np
 
-from .writhe import writhe
+from .writhe import fuller_writhe, writhe
 
 COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
-           "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected", "t_s", "length_m")
+           "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected", "t_s", "length_m",
+           "end_force_x0", "end_force_y0", "end_force_z0", "end_force_x1", "end_force_y1", "end_force_z1",
+           "end_moment0", "end_moment1", "extension")
 
 
 def edges(x: np.ndarray, closed: bool) -> np.ndarray:
@@ -100,7 +107,7 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
     le = np.linalg.norm(edges(x, closed), axis=1)
     d = {"t": snap["t"]}
     d["Tw"] = total_twist(omega, h, closed)
-    d["Wr"] = writhe(x, closed=closed)
+    d["Wr"] = fuller_writhe(x, snap["writhe_axis"]) if "writhe_axis" in snap else writhe(x, closed=closed)
     d["Lk"] = d["Tw"] + d["Wr"]
     d["kinetic"] = 0.0 if overdamped else kinetic_energy(v, h, closed)
     d["spin"] = 0.0 if overdamped else spin_energy(spin, h)
@@ -118,4 +125,11 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
     d["rejected"] = int(snap.get("rejected", 0))
     d["t_s"] = d["t"] * units.time_s if units is not None else math.nan
     d["length_m"] = d["length"] * units.length_m if units is not None else math.nan
+    force = snap.get("end_force", np.full((2, 3), math.nan))
+    moment = snap.get("end_moment", np.full(2, math.nan))
+    for k in range(2):
+        for c, name in enumerate("xyz"):
+            d[f"end_force_{name}{k}"] = float(force[k, c])
+        d[f"end_moment{k}"] = float(moment[k])
+    d["extension"] = float(snap.get("extension", math.nan))
     return {k: d[k] for k in COLUMNS}

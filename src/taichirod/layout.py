@@ -19,6 +19,7 @@ F_CONTACT = 1      # r⁻¹⁰ self-contact
 F_ANISO = 2        # resistive-force drag, ζ∥ ≠ ζ⊥
 F_BODY = 4         # uniform body force
 F_OVERDAMPED = 8   # no inertia: velocity = mobility × force
+F_ENDS = 16        # held (pinned/clamped), loaded or turned ends of an open rod ([ends])
 
 # vec3 work slots
 V_XS = 0     # stage position (nodes)
@@ -41,7 +42,8 @@ V_B = 15     # right-hand side → solution of the banded velocity solve
 V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
 V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
 V_E = 18     # edge vector e_j (lean evaluation)
-NV = 19
+V_F = 19     # total node force q + tension forces (F_ENDS: the reactions of held nodes)
+NV = 20
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)
@@ -131,4 +133,19 @@ P_UMIN = 47     # closest contact pair / 2a at the last evaluation (inf: none wi
 P_DT_CONTACT = 48   # contact step limit at u = 1 (implicit), scaled by u_min^P_CONTACT_P
 P_CONTACT_P = 49
 P_ERISE = 50    # relative energy rise that rejects an attempt (round-off and projection noise)
-NP = 51
+# ends of an open rod (F_ENDS); index 0: the start s = 0, 1: the end s = L
+P_HOLD0 = 51    # nodes held at the start: 0 free, 1 pinned, 2 clamped (position and tangent)
+P_HOLD1 = 52
+P_TWC0 = 53     # twist condition: 0 ω held at P_WEND (no or a given moment), 1 clamped (the clamp's spin)
+P_TWC1 = 54
+P_WEND0 = 55    # ω at a free or pinned end: ω0 + M/C (C = 1)
+P_WEND1 = 56
+P_DRATE0 = 57   # clamped: the clamp's rotation rate about its tangent (rad per time unit)
+P_DRATE1 = 58
+P_DSTOP0 = 59   # … until this time (inf: for ever)
+P_DSTOP1 = 60
+P_DOM0 = 61     # the clamp's mean rotation rate over the current attempt (exact turns)
+P_DOM1 = 62
+P_EF0 = 63      # applied end force at the start (3 slots), at the end (3 slots)
+P_EF1 = 66
+NP = 69

@@ -332,7 +332,9 @@ def check_health(diag: dict, snap: dict, e_ref: float, scene: Scene, dt: float,
         what = "non-finite state (NaN/inf)"
     elif diag["edge_error"] > EDGE_ERROR_LIMIT:
         what = f"edge-length error {diag['edge_error']:.2e} exceeds {EDGE_ERROR_LIMIT:g}"
-    elif diag["energy"] > e_ref * (1.0 + energy_limit(scene)) + 1e-12:
+    elif diag["energy"] > e_ref * (1.0 + energy_limit(scene)) + 1e-12 and not getattr(scene, "has_ends", False):
+        # ([ends]: turned clamps and end loads work on the rod without bound; the state and
+        # edge checks above and the integrator's own step failure still apply)
         what = f"energy rose from {e_ref:.6g} to {diag['energy']:.6g} (> {energy_limit(scene):g} relative)"
     else:
         return None

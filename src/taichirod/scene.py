@@ -89,6 +89,24 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "body_force": Key("vec3", (0.0, 0.0, 0.0), "uniform force per unit length [fx, fy, fz] (gravity, "
                           "sedimentation)"),
     },
+    "ends": {
+        **{f"{w}": Key("str", "free", f"the rod's {where}: 'free', 'pinned' (position held, free to turn) or "
+                       "'clamped' (position and tangent held, turned by its turns keys)",
+                       choices=("free", "pinned", "clamped")) for w, where in (("start", "start s = 0"),
+                                                                                ("end", "end s = L"))},
+        **{f"{w}_force": Key("vec3", (0.0, 0.0, 0.0), f"free {w}: applied force [fx, fy, fz] on the {w} node")
+           for w in ("start", "end")},
+        **{f"{w}_moment": Key("float", 0.0, f"free or pinned {w}: applied twisting moment about the tangent "
+                              "(ω there = ω0 + M/C)") for w in ("start", "end")},
+        **{f"{w}_turns": Key("float", 0.0, f"turns of the {w}'s material frame about the tangent (right-handed "
+                             f"about the tangent pointing along s), at a constant rate over {w}_turn_time; a "
+                             "clamped end's rotation is held when 0, and any end given turns is held in rotation "
+                             "(a magnetic bead)") for w in ("start", "end")},
+        **{f"{w}_turn_time": Key("float", None, f"the time over which {w}_turns are made", _pos, "> 0")
+           for w in ("start", "end")},
+        **{f"{w}_turn_rate": Key("float", 0.0, f"turns per time unit of the {w} for the whole run (instead of "
+                                 f"{w}_turns)") for w in ("start", "end")},
+    },
     "contact": {
         "enabled": Key("bool", False, "self-contact r⁻¹⁰ repulsion through a spatial hash"),
         "radius": Key("float_or_auto", AUTO, "filament radius a; 'auto' = 2.5 edge lengths (the paper: 2–3)",
@@ -213,6 +231,7 @@ class Scene:
     twist: Section
     drag: Section
     load: Section
+    ends: Section
     contact: Section
     growth: Section
     physical: Section
@@ -227,6 +246,15 @@ class Scene:
     @property
     def closed(self) -> bool:
         return self.rod.topology == "closed"
+
+    @property
+    def has_ends(self) -> bool:
+        """Whether [ends] sets anything beyond free, unloaded ends."""
+        return any(v != SCHEMA["ends"][k].default for k, v in self.ends.values)
+
+    def held_nodes(self, which: str) -> int:
+        """Nodes held at 'start' or 'end': 0 free, 1 pinned, 2 clamped."""
+        return {"free": 0, "pinned": 1, "clamped": 2}[getattr(self.ends, which)]
 
     @property
     def h(self) -> float:
@@ -391,6 +419,7 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
         source=source,
         units=units,
     )
+    _check_ends(scene, resolved, bad)
     if scene.overdamped and run["integrator"] == "rk4":
         bad("run.integrator", "expected \"implicit\" for model.dynamics = \"overdamped\" (explicit overdamped "
                               "bending needs dt ∝ h⁴)")
@@ -414,6 +443,63 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
             bad("run.dt", f"expected a step at most the stability limit {limit:.3g} ({what}), got {run['dt']}; "
                           f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
     return scene
+
+
+def _check_ends(scene: Scene, resolved: dict, bad) -> None:
+    """The rules of [ends]: open rods, the implicit integrator, no growth, and
+    each key on the kind of end it applies to."""
+    if not scene.has_ends:
+        return
+    ends = resolved["ends"]
+    first = next(k for k, v in ends.items() if v != SCHEMA["ends"][k].default)
+    if scene.closed:
+        bad(f"ends.{first}", "only applies to an open rod (rod.topology = \"open\")")
+        return
+    if scene.run.integrator != "implicit":
+        bad(f"ends.{first}", "expected run.integrator = \"implicit\" for held, loaded or turned ends "
+                             "(the RK4 path is the paper's free-ended scheme)")
+    if scene.growth.rate != 0.0:
+        bad(f"ends.{first}", "expected growth.rate = 0 with held, loaded or turned ends")
+    for w in ("start", "end"):
+        kind = ends[w]
+        if kind != "free" and any(c != 0.0 for c in ends[f"{w}_force"]):
+            bad(f"ends.{w}_force", f"only applies to a free end (ends.{w} = \"free\"), got ends.{w} = \"{kind}\"; "
+                                   "a held end's force is its reaction (the end_force_* diagnostics)")
+        turning = ends[f"{w}_turns"] != 0.0 or ends[f"{w}_turn_rate"] != 0.0
+        if (kind == "clamped" or turning) and ends[f"{w}_moment"] != 0.0:
+            bad(f"ends.{w}_moment", f"only applies to an end free to turn; a clamped or turned end's rotation "
+                                    f"is set by ends.{w}_turns or ends.{w}_turn_rate (its moment is reported)")
+        if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_rate"] != 0.0:
+            bad(f"ends.{w}_turn_rate", f"expected either ends.{w}_turns (with ends.{w}_turn_time) or "
+                                       f"ends.{w}_turn_rate, not both")
+        if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_time"] is None:
+            bad(f"ends.{w}_turn_time", f"expected a time > 0 over which the {ends[f'{w}_turns']:g} turns of "
+                                       f"ends.{w}_turns are made")
+    if (scene.held_nodes("start") and scene.held_nodes("end") and scene.rod.shape == "line"
+            and (scene.rod.perturbation == 0.0 or scene.rod.perturbation_shape == "none")):
+        bad("rod.perturbation", "expected > 0 with both ends held: a straight inextensible rod held taut at both "
+                                "ends has no slack and an undetermined tension")
+    held = scene.held_nodes("start") + scene.held_nodes("end")
+    if scene.rod.nodes - held < 2:
+        bad("rod.nodes", f"expected at least {held + 2} nodes with ends.start = \"{ends['start']}\" and "
+                         f"ends.end = \"{ends['end']}\", got {scene.rod.nodes}")
+
+
+def turned(scene: Scene, which: str) -> bool:
+    """Whether the end's rotation about its tangent is set (clamped, or given turns)."""
+    e = scene.ends
+    return (getattr(e, which) == "clamped" or getattr(e, f"{which}_turns") != 0.0
+            or getattr(e, f"{which}_turn_rate") != 0.0)
+
+
+def drive(scene: Scene, which: str) -> tuple[float, float]:
+    """A turned end's rotation: (rate in rad per time unit, time it stops)."""
+    e = scene.ends
+    turns, rate = getattr(e, f"{which}_turns"), getattr(e, f"{which}_turn_rate")
+    if turns != 0.0:
+        t = getattr(e, f"{which}_turn_time")
+        return 2.0 * math.pi * turns / t, t
+    return 2.0 * math.pi * rate, math.inf
 
 
 def stability_limit(scene: Scene) -> float:

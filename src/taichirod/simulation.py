@@ -21,7 +21,7 @@ from .integrators import stage as STG
 from .contact import cells_size, min_distance_rows
 from .initial import initial_centreline, initial_twist
 from .runtime import init_taichi, lean_compile
-from .scene import AUTO, Scene, contact_dt_limit, implicit_dt_max, stable_dt_estimate
+from .scene import AUTO, Scene, contact_dt_limit, drive, implicit_dt_max, stable_dt_estimate, turned
 
 # Above this many nodes the parallel kernels win on a CPU (a parallel loop
 # costs ~0.1 ms to launch there); on a GPU they are always used.
@@ -83,6 +83,14 @@ def rod_parameters(scene: Scene) -> np.ndarray:
     p[L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
     p[L.P_CEXCL] = scene.contact_exclusion_nodes
     p[L.P_CCUT] = scene.contact.cutoff * 2.0 * a
+    if scene.has_ends:
+        for k, w in enumerate(("start", "end")):
+            p[L.P_HOLD0 + k] = scene.held_nodes(w)
+            spun = turned(scene, w)
+            p[L.P_TWC0 + k] = float(spun)
+            p[L.P_WEND0 + k] = scene.material.omega0 + getattr(scene.ends, f"{w}_moment")    # C = 1
+            p[L.P_DRATE0 + k], p[L.P_DSTOP0 + k] = drive(scene, w) if spun else (0.0, math.inf)
+            p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3] = getattr(scene.ends, f"{w}_force")
     if scene.run.integrator == "implicit":
         p[L.P_DT] = resolve_dt(scene)
         p[L.P_DT_MAX] = implicit_dt_max(scene) if adaptive(scene) else p[L.P_DT]
@@ -97,8 +105,10 @@ def rod_parameters(scene: Scene) -> np.ndarray:
         p[L.P_ATOL] = IMPLICIT_ATOL
         # the energy of a damped, unforced rod without contact never rises: a rise is the
         # explicit part going unstable, and the attempt is rejected
+        # (a turning clamp works on the rod: no check then)
         p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0
-                              and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0)
+                              and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0
+                              and p[L.P_DRATE0] == 0.0 and p[L.P_DRATE1] == 0.0)
         # a rise beyond this (relative) rejects: round-off for the inertial model; the overdamped
         # one's position projection moves a resting rod by ~1e-12 and its energy with it
         p[L.P_ERISE] = 1e-10 if scene.overdamped else 1e-12
@@ -123,6 +133,8 @@ def batch_features(scenes) -> int:
         f |= L.F_BODY
     if scenes[0].overdamped:
         f |= L.F_OVERDAMPED
+    if any(sc.has_ends for sc in scenes):
+        f |= L.F_ENDS
     return f
 
 
@@ -171,6 +183,11 @@ class Simulation:
         self._alloc(self.scene.rod.nodes)
         x = np.stack([initial_centreline(sc) for sc in self.scenes])
         omega = np.stack([initial_twist(sc) for sc in self.scenes])
+        if self.feats & L.F_ENDS:
+            # the ends' twist: ω0 + M/C where it is held, the neighbour's where a clamp turns it
+            for k, i, j in ((0, 0, 1), (1, -1, -2)):
+                clamped = par[:, L.P_TWC0 + k] > 0
+                omega[:, i] = np.where(clamped, omega[:, j], par[:, L.P_WEND0 + k])
         self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(omega.shape), project=True)
 
     # -- memory -------------------------------------------------------------
@@ -411,9 +428,9 @@ class Simulation:
     # -- output -------------------------------------------------------------
     def _evaluate(self):
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells, self.closed, self.feats)
-        if self.scene.overdamped:
+        if self.scene.overdamped or self.feats & L.F_ENDS:
             with lean_compile():
-                STG.evaluate_overdamped(*args)
+                STG.evaluate_overdamped(*args)      # the lean evaluation (held ends live there)
         else:
             STG.evaluate(*args)
 
@@ -431,6 +448,7 @@ class Simulation:
         xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
         ws, par = self.ws.to_numpy(), self._par_numpy()
         ne = self.n if self.closed else self.n - 1
+        wf = self.wv.to_numpy()[:, :, L.V_F] if self.feats & L.F_ENDS else None
         rows_by_excl = {}      # one min-distance launch per distinct exclusion, not per rod
         out = []
         for rod in rods:
@@ -450,7 +468,31 @@ class Simulation:
             }
             if self.contact:
                 snap["contact_energy"] = float(np.sum(ws[rod, :, L.S_DEN]))
+            if not self.closed:
+                snap.update(self._end_loads(rod, par[rod], xs[rod], oms[rod], wf))
             out.append(snap)
+        return out
+
+    def _end_loads(self, rod, p, x, omega, wf) -> dict:
+        """The force on the rod at each end (a held end's: the support's
+        reaction, minus the total force of the rod on its held nodes; a free
+        end's: the applied load), the twisting moment C(ω − ω0) there, the
+        end-to-end distance and, with the start clamped, the clamp's tangent
+        (the axis of the Fuller writhe)."""
+        force = np.zeros((2, 3))
+        held = (0, 0)
+        if wf is not None:
+            held = (int(p[L.P_HOLD0]), int(p[L.P_HOLD1]))
+            for k, nodes in enumerate((slice(0, held[0]), slice(self.n - held[1], self.n))):
+                if held[k]:
+                    force[k] = -wf[rod, nodes].sum(axis=0)
+                else:
+                    force[k] = p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3]
+        out = {"end_force": force, "end_moment": np.array([omega[0], omega[-1]]) - p[L.P_OMEGA0],
+               "extension": float(np.linalg.norm(x[-1] - x[0]))}
+        if held[0] == 2:
+            t0 = x[1] - x[0]
+            out["writhe_axis"] = t0 / np.linalg.norm(t0)
         return out
 
     def min_distance(self, rod: int = 0) -> float:

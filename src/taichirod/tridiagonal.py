@@ -140,6 +140,29 @@ def _inv_mass(ih, i, n, closed: ti.template()):
 
 
 @ti.func
+def is_held(par: ti.template(), b, i, n):
+    """Node i is held by a pinned (the end node) or clamped (the end node and
+    its neighbour) end (`layout.P_HOLD0/1`)."""
+    return ti.cast(i, ti.f64) < par[b, L.P_HOLD0] or ti.cast(n - 1 - i, ti.f64) < par[b, L.P_HOLD1]
+
+
+@ti.func
+def free_factor(par: ti.template(), b, i, n, feats: ti.template()):
+    """0 for a held node, 1 otherwise (always 1 without F_ENDS)."""
+    f = 1.0
+    if ti.static(feats & L.F_ENDS):
+        if is_held(par, b, i, n):
+            f = 0.0
+    return f
+
+
+@ti.func
+def inv_mass_held(par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
+    """1/μ_i, 0 at a held node: the response of a node to a force."""
+    return _inv_mass(par[b, L.P_IH], i, n, closed) * free_factor(par, b, i, n, feats)
+
+
+@ti.func
 def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
     """Unit tangent at node i: the normalised sum of its edges' (an open rod's
     end node: its edge's)."""
@@ -166,6 +189,8 @@ def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.templ
         if ti.static(feats & L.F_ANISO):
             nt = node_tangent(wv, b, i, n, closed)
             r += (1.0 / par[b, L.P_TRATIO] - 1.0) * nt.dot(r) * nt
+    if ti.static(feats & L.F_ENDS):
+        r = r * free_factor(par, b, i, n, feats)
     return r
 
 
@@ -179,6 +204,9 @@ def _row(wv: ti.template(), par: ti.template(), b, j, n, closed: ti.template(), 
     c = 0.0
     if ti.static(closed) or j < ne - 1:
         c = t.dot(mobility(wv, par, b, k, n, wv[b, k, L.V_T], closed, feats))
+    if ti.static(feats & L.F_ENDS):
+        if is_held(par, b, j, n) and is_held(par, b, k, n):
+            d = -2.0 * par[b, L.P_IH]     # an edge inside a clamp: nothing moves it (row decoupled, T = rhs/d)
     return d, c
 
 

@@ -119,3 +119,27 @@ def linking_number(curve_a, curve_b) -> float:
     rows = np.zeros(p.shape[0], dtype=np.float64)
     _link_rows(p, q, rows)
     return math.fsum(rows) / (4.0 * math.pi)
+
+
+def fuller_writhe(points, axis) -> float:
+    """Writhe of an open polygon relative to the straight line along `axis`
+    (Fuller 1978): Wr = (1/2π)∫ (e × t)·ṫ/(1 + e·t) ds. Along each geodesic arc
+    t_j → t_{j+1} of the tangent indicatrix the integral is exactly the
+    signed area of the spherical triangle (e, t_j, t_{j+1}) (its other two
+    sides lie on meridians through e, where the integrand vanishes), so
+
+        Wr = (1/2π) Σ_j Ω_j,  tan(Ω_j/2) = e·(t_j × t_{j+1}) / (1 + e·t_j + e·t_{j+1} + t_j·t_{j+1}),
+
+    valid while no tangent points along −e. For a rod whose two ends are
+    clamped along e (the tangent indicatrix starts and ends at e) Tw + Wr
+    is the linking number of the rod closed far away (Fuller's theorem): it
+    changes only by the turns of the clamps."""
+    x = _points(points, "points")
+    e = np.asarray(axis, dtype=np.float64)
+    e = e / np.linalg.norm(e)
+    t = np.diff(x, axis=0)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    a, b = t[:-1], t[1:]
+    num = np.cross(a, b) @ e
+    den = 1.0 + a @ e + b @ e + np.einsum("ij,ij->i", a, b)
+    return float(np.sum(2.0 * np.arctan2(num, den)) / (2.0 * math.pi))

@@ -73,7 +73,7 @@ import taichi as ti
 from .. import banded as BD
 from .. import layout as L
 from ..elastic import reference_twist_change
-from ..tridiagonal import _inv_mass, constraint_force, node_mass, solve_lean
+from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, node_mass, solve_lean
 from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges_lean, evaluate_stage_lean
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
@@ -116,8 +116,8 @@ def _wrap(i, n, closed: ti.template()):
 
 @ti.func
 def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), dst: ti.template(), b0, b1, n,
-                   closed: ti.template()):
-    """wv[.., dst] = (A/h³)·DᵀD x / μ for x in wv[.., src] (an acceleration)."""
+                   closed: ti.template(), feats: ti.template()):
+    """wv[.., dst] = (A/h³)·DᵀD x / μ for x in wv[.., src] (an acceleration; 0 at a held node)."""
     for b, v in ti.ndrange((b0, b1), n):
         d = ti.Vector([0.0, 0.0, 0.0])
         if _valid_vertex(v, n, closed):
@@ -130,15 +130,23 @@ def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), ds
             s += wv[b, _wrap(i - 1, n, closed), L.V_D2]
         if ti.static(closed) or i <= n - 2:
             s += wv[b, _wrap(i + 1, n, closed), L.V_D2]
-        wv[b, i, dst] = par[b, L.P_GINV] / (h * h * h) * s / node_mass(h, i, n, closed)
+        wv[b, i, dst] = par[b, L.P_GINV] / (h * h * h) * s / node_mass(h, i, n, closed) * free_factor(par, b, i, n, feats)
 
 
 @ti.func
-def _dminus_spin(ws: ti.template(), b, i, n, h, slot: ti.template(), closed: ti.template()):
-    """(m_i − m_{i−1})/h at vertex i (0 at an open rod's ends, where ω is held)."""
+def _dminus_spin(ws: ti.template(), par: ti.template(), b, i, n, h, slot: ti.template(), closed: ti.template(),
+                 feats: ti.template()):
+    """(m_i − m_{i−1})/h at vertex i (0 at an open rod's ends, where ω is held;
+    at a clamped end the half cell's flux: 2(m_0 − Ω_0)/h, 2(Ω_1 − m_{n−2})/h
+    with Ω the clamp's spin)."""
     r = 0.0
     if ti.static(closed) or (i >= 1 and i <= n - 2):
         r = (ws[b, i, slot] - ws[b, _wrap(i - 1, n, closed), slot]) / h
+    if ti.static(feats & L.F_ENDS):
+        if i == 0 and par[b, L.P_TWC0] > 0.0:
+            r = 2.0 * (ws[b, 0, slot] - par[b, L.P_DOM0]) / h
+        if i == n - 1 and par[b, L.P_TWC1] > 0.0:
+            r = 2.0 * (par[b, L.P_DOM1] - ws[b, n - 2, slot]) / h
     return r
 
 
@@ -184,6 +192,13 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
             ws[b, i, L.S_BA] = a * node_mass(h, i, n, closed) + beta * (vm + 4.0 * v0 + vp)
             ws[b, i, L.S_BB] = -2.0 * beta * (v0 + vp)
             ws[b, i, L.S_BC] = beta * vp
+            if ti.static(feats & L.F_ENDS):       # a held node: its row and column are the identity's
+                if is_held(par, b, i, n):
+                    ws[b, i, L.S_BA] = 1.0
+                if is_held(par, b, i, n) or (i + 1 < n and is_held(par, b, i + 1, n)):
+                    ws[b, i, L.S_BB] = 0.0
+                if is_held(par, b, i, n) or (i + 2 < n and is_held(par, b, i + 2, n)):
+                    ws[b, i, L.S_BC] = 0.0
     for b in range(b0, b1):
         tau = GAMMA * par[b, L.P_DT_TRY]
         h = par[b, L.P_H]
@@ -211,6 +226,15 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
             if ti.static(not closed):
                 if i == 0 or i >= n - 2:
                     off = 0.0
+            if ti.static(feats & L.F_ENDS):
+                # a clamped end's half cell (row halved, symmetric): (½ + c)ω_0 − cω_1 = ½ω*_0 + …
+                if i == 0 and par[b, L.P_TWC0] > 0.0:
+                    diag = 0.5 + c
+                    off = -c
+                if i == n - 1 and par[b, L.P_TWC1] > 0.0:
+                    diag = 0.5 + c
+                if i == n - 2 and par[b, L.P_TWC1] > 0.0:
+                    off = -c
             ws[b, i, L.S_BA] = diag
             ws[b, i, L.S_BB] = off
             ws[b, i, L.S_BC] = 0.0
@@ -243,6 +267,8 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
             wv[b, i, L.V_B] = -mu * wv[b, i, L.V_KX2]
         else:
             wv[b, i, L.V_B] = mu * (wv[b, i, L.V_VS] - tau * wv[b, i, L.V_KX2])
+        if ti.static(feats & L.F_ENDS):
+            wv[b, i, L.V_B] *= free_factor(par, b, i, n, feats)
     for b in range(b0, b1):
         BD.solve(ws, wv, L.V_B, b, n, L.S_XD, L.S_XL1, L.S_XL2)
         if ti.static(closed):
@@ -251,6 +277,36 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
         tau = GAMMA * par[b, L.P_DT_TRY]
         wv[b, i, L.V_VS] = wv[b, i, L.V_B]
         wv[b, i, L.V_XS] += tau * wv[b, i, L.V_B]
+
+
+@ti.func
+def _twist_rhs_ends(ws: ti.template(), par: ti.template(), b, i, n, tau, h, c, c1, rhs, feats: ti.template()):
+    """The twist system's right-hand side next to an open rod's ends ([ends]):
+    a held ω (free or pinned end: ω0 + M/C) is its row's value and moves to the
+    neighbour's row; a clamped end's half cell takes the clamp's spin Ω as a flux,
+    (½ + c)ω_0 − cω_1 = ½ω*_0 + c′m*_0/h − τΩ_0/h (and mirrored at s = L)."""
+    r = rhs
+    tw0 = par[b, L.P_TWC0] > 0.0
+    tw1 = par[b, L.P_TWC1] > 0.0
+    if i == 0:
+        if tw0:
+            r = 0.5 * ws[b, 0, L.S_WS] - tau * par[b, L.P_DOM0] / h
+            if ti.static(not (feats & L.F_OVERDAMPED)):
+                r += c1 * ws[b, 0, L.S_MS] / h
+        else:
+            r = par[b, L.P_WEND0]
+    if i == n - 1:
+        if tw1:
+            r = 0.5 * ws[b, n - 1, L.S_WS] + tau * par[b, L.P_DOM1] / h
+            if ti.static(not (feats & L.F_OVERDAMPED)):
+                r -= c1 * ws[b, n - 2, L.S_MS] / h
+        else:
+            r = par[b, L.P_WEND1]
+    if i == 1 and not tw0:
+        r += c * par[b, L.P_WEND0]
+    if i == n - 2 and not tw1:
+        r += c * par[b, L.P_WEND1]
+    return r
 
 
 @ti.func
@@ -265,13 +321,16 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
         rhs = ws[b, i, L.S_WS]
         if ti.static(not (feats & L.F_OVERDAMPED)):
             if ti.static(closed) or (i >= 1 and i <= n - 2):
-                rhs += c1 * _dminus_spin(ws, b, i, n, h, L.S_MS, closed)
-        if ti.static(not closed):
-            # the held end values move to the right-hand side of their neighbours' rows
-            if i == 1:
-                rhs += c * ws[b, 0, L.S_WS]
-            if i == n - 2:
-                rhs += c * ws[b, n - 1, L.S_WS]
+                rhs += c1 * _dminus_spin(ws, par, b, i, n, h, L.S_MS, closed, feats)
+        if ti.static(not (feats & L.F_ENDS)):
+            if ti.static(not closed):
+                # the held end values move to the right-hand side of their neighbours' rows
+                if i == 1:
+                    rhs += c * ws[b, 0, L.S_WS]
+                if i == n - 2:
+                    rhs += c * ws[b, n - 1, L.S_WS]
+        else:
+            rhs = _twist_rhs_ends(ws, par, b, i, n, tau, h, c, c1, rhs, feats)
         ws[b, i, L.S_BR] = rhs
     for b in range(b0, b1):
         BD.solve(ws, ws, L.S_BR, b, n, L.S_WD, L.S_WL1, L.S_WL2)
@@ -344,7 +403,7 @@ def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
         for b in range(b0, b1):
             solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
-            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
+            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
     compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
     if ti.static(not (feats & L.F_OVERDAMPED)):
         for b, j in ti.ndrange((b0, b1), ne):
@@ -353,7 +412,7 @@ def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
         for b in range(b0, b1):
             solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
-            wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass(par[b, L.P_IH], i, n, closed)
+            wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
 
 
 # -- one attempted step -------------------------------------------------------------------
@@ -387,6 +446,9 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
                                 h, par[b, L.P_GINV], ws[b, i, L.S_WS], par[b, L.P_OMEGA0], 1.0)
         elif ti.static(not closed):
             e += 0.25 * h * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0]) ** 2
+    if ti.static(feats & L.F_ENDS):          # the potential of the applied end forces
+        e -= ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]]).dot(wv[b, 0, L.V_XS])
+        e -= ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]]).dot(wv[b, n - 1, L.V_XS])
     return e
 
 
@@ -459,6 +521,13 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
             clip = 1.0
         par[b, L.P_DT_TRY] = dt
         par[b, L.P_CLIP] = clip
+        if ti.static(feats & L.F_ENDS):
+            # a turning clamp: its mean spin over the attempt, (Θ(t + dt) − Θ(t))/dt with
+            # Θ(t) = rate·min(t, t_stop), so that the turns it imposes are exact
+            for k in ti.static(range(2)):
+                rate = par[b, L.P_DRATE0 + k]
+                stop = par[b, L.P_DSTOP0 + k]
+                par[b, L.P_DOM0 + k] = rate * (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, 1e-300)
         par[b, L.P_H0] = par[b, L.P_H]
         par[b, L.P_ACTIVE] = 1.0 if rem > 0.0 and par[b, L.P_FAIL] == 0.0 else 0.0
 
@@ -469,7 +538,7 @@ def implicit_stage(x: ti.template(), wv: ti.template(), ws: ti.template(), par: 
     """Y = Y* + τI(Y) with the geometric twist exact: motion first, projected onto
     the constraints, then the twist of the motion, then the twist waves
     (overdamped: the twist diffusion)."""
-    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
+    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
     solve_motion(wv, ws, par, b0, b1, n, closed, feats)
     project_stage(wv, ws, par, b0, b1, n, closed, feats)
     geometric_twist(x, wv, ws, par, b0, b1, n, closed)
@@ -509,11 +578,11 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         if s == 1:
             ws[b, i, L.S_M2] = ws[b, i, L.S_MS]
     evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats)
-    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)
+    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
     if ti.static(feats & L.F_OVERDAMPED):
         for b, i in ti.ndrange((b0, b1), n):     # I_ω(Y2), before the loop below overwrites S_WS
             if s == 1:
-                ws[b, i, L.S_BR] = _twist_diffusion(ws, par, b, i, n, closed)
+                ws[b, i, L.S_BR] = _twist_diffusion(ws, par, b, i, n, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         dt = par[b, L.P_DT_TRY]
         vs = wv[b, i, L.V_VS]
@@ -549,7 +618,7 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
                 wv[b, i, L.V_V2] = vs
                 ws[b, i, L.S_E2W] = ew
                 i2 = -wv[b, i, L.V_KX2] - par[b, L.P_ETA1] * vs
-                i2w = _dminus_spin(ws, b, i, n, par[b, L.P_H], L.S_M2, closed)
+                i2w = _dminus_spin(ws, par, b, i, n, par[b, L.P_H], L.S_M2, closed, feats)
                 wv[b, i, L.V_XS] = x[b, i] + dt * (1.0 - GAMMA) * vs
                 wv[b, i, L.V_VS] = v[b, i] + dt * (DELTA * wv[b, i, L.V_E1] + (1.0 - DELTA) * e
                                                    + (1.0 - GAMMA) * i2)
@@ -565,13 +634,19 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 
 
 @ti.func
-def _twist_diffusion(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
-    """Overdamped twist: (ω_{i+1} − 2ω_i + ω_{i−1})/(ζ_r h²) (0 at an open rod's held ends)."""
+def _twist_diffusion(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
+    """Overdamped twist: (ω_{i+1} − 2ω_i + ω_{i−1})/(ζ_r h²) (0 at an open rod's held ends;
+    at a clamped end the half cell's flux, as `_dminus_spin`, with m = ω_s/ζ_r)."""
     r = 0.0
+    h = par[b, L.P_H]
     if ti.static(closed) or (i >= 1 and i <= n - 2):
-        h = par[b, L.P_H]
         r = (ws[b, _wrap(i + 1, n, closed), L.S_WS] - 2.0 * ws[b, i, L.S_WS]
              + ws[b, _wrap(i - 1, n, closed), L.S_WS]) / (par[b, L.P_ZROT] * h * h)
+    if ti.static(feats & L.F_ENDS):
+        if i == 0 and par[b, L.P_TWC0] > 0.0:
+            r = 2.0 * ((ws[b, 1, L.S_WS] - ws[b, 0, L.S_WS]) / (par[b, L.P_ZROT] * h) - par[b, L.P_DOM0]) / h
+        if i == n - 1 and par[b, L.P_TWC1] > 0.0:
+            r = 2.0 * (par[b, L.P_DOM1] - (ws[b, n - 1, L.S_WS] - ws[b, n - 2, L.S_WS]) / (par[b, L.P_ZROT] * h)) / h
     return r
 
 
@@ -597,13 +672,13 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
         # the raw estimate holds I3 − I2 of the stiff ∂⁴, which amplifies grid-scale noise of the
         # positions by A/(ζh⁴); filter it through the stage matrix (Shampine's (I − τJ)⁻¹ filter):
         # the stiff, damped modes drop out and the resolved ones are kept
-        linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed)        # I3 on positions
+        linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)        # I3 on positions
         for b, i in ti.ndrange((b0, b1), n):
             dt = par[b, L.P_DT_TRY]
             mu = node_mass(par[b, L.P_H], i, n, closed)
             ex = dt * (wv[b, i, L.V_V2] - GAMMA / par[b, L.P_ETA1] * wv[b, i, L.V_KX2])
             wv[b, i, L.V_B] = mu * par[b, L.P_ETA1] * ex
-            ws[b, i, L.S_BR] = dt * (ws[b, i, L.S_E2W] + GAMMA * _twist_diffusion(ws, par, b, i, n, closed))
+            ws[b, i, L.S_BR] = dt * (ws[b, i, L.S_E2W] + GAMMA * _twist_diffusion(ws, par, b, i, n, closed, feats))
         # …and without its part along the constraint: stretching the edges is what the position
         # projection removes, not an error of the motion (the mass-weighted velocity projection,
         # with the tangents and factored matrix `project_stage` left)
@@ -615,6 +690,8 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
             solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_B] += constraint_force(wv, ws, b, i, n, closed) * par[b, L.P_ETA1]
+            if ti.static(feats & L.F_ENDS):
+                wv[b, i, L.V_B] *= free_factor(par, b, i, n, feats)      # a held node does not move
         for _ in ti.static(range(2)):      # twice: the embedded first-order solution is not L-stable
             for b in range(b0, b1):
                 BD.solve(ws, wv, L.V_B, b, n, L.S_XD, L.S_XL1, L.S_XL2)
@@ -642,8 +719,8 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
             else:
                 ex = GAMMA * dt * (wv[b, i, L.V_VS] - wv[b, i, L.V_V2])
                 ew = dt * ((1.0 - DELTA) * (ws[b, i, L.S_E2W] - ws[b, i, L.S_E1W])
-                           + GAMMA * (_dminus_spin(ws, b, i, n, h, L.S_MS, closed)
-                                      - _dminus_spin(ws, b, i, n, h, L.S_M2, closed)))
+                           + GAMMA * (_dminus_spin(ws, par, b, i, n, h, L.S_MS, closed, feats)
+                                      - _dminus_spin(ws, par, b, i, n, h, L.S_M2, closed, feats)))
             sx += ex.dot(ex)
             cx = wv[b, i, L.V_XS] - x[b, i]
             dx += cx.dot(cx)

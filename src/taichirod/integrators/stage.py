@@ -25,7 +25,8 @@ import taichi as ti
 from .. import contact as C
 from .. import layout as L
 from ..elastic import geometric_twist_rate, vertex_gradients
-from ..tridiagonal import _inv_mass, constraint_force, factor_lean, mobility, node_mass, node_tangent, solve_lean, solve_rod
+from ..tridiagonal import (_inv_mass, constraint_force, factor_lean, inv_mass_held, mobility, node_mass, node_tangent,
+                           solve_lean, solve_rod)
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -261,6 +262,11 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
                 f += mu * ti.Vector([par[b, L.P_FX], par[b, L.P_FY], par[b, L.P_FZ]])
         else:
             f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, L.V_VS], closed, feats)
+        if ti.static(feats & L.F_ENDS):          # applied end forces (free ends; [ends])
+            if i == 0:
+                f += ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
+            if i == n - 1:
+                f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
         wv[b, i, L.V_Q] = f
 
 
@@ -294,10 +300,12 @@ def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.
         if ti.static(closed) or i > 0:
             im = _nb(i, n, -1, closed)
             f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+        if ti.static(feats & L.F_ENDS):
+            wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
         if ti.static(feats & L.F_OVERDAMPED):
             wv[b, i, L.V_KX] = mobility(wv, par, b, i, n, f, closed, feats)
         else:
-            wv[b, i, L.V_KV] = f * _inv_mass(par[b, L.P_IH], i, n, closed)
+            wv[b, i, L.V_KV] = f * inv_mass_held(par, b, i, n, closed, feats)
             wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
 
 

@@ -1,0 +1,233 @@
+"""Held, loaded and turned ends ([ends]) against known solutions: the Euler
+elastica between pinned and between clamped ends, the clamped–free column
+under a dead load, a cantilever's reaction and tip deflection, a twisted
+clamped rod (Tw = n, Lk by Fuller's writhe exact), and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+import taichirod as tr
+from taichirod.errors import SceneError
+
+
+def _ellip_ke(m):
+    """Complete elliptic integrals K(m), E(m) by the arithmetic–geometric mean."""
+    a, b = 1.0, math.sqrt(1.0 - m)
+    s, p = 0.5 * m, 1.0
+    while abs(a - b) > 1e-15 * a:
+        c = 0.5 * (a - b)
+        a, b = 0.5 * (a + b), math.sqrt(a * b)
+        p *= 2.0
+        s += 0.5 * p * c * c
+    k = math.pi / (2.0 * a)
+    return k, k * (1.0 - s)
+
+
+def elastica_load(shortening):
+    """The Euler elastica: end load P/P_c at end shortening Δ/L, from
+    Δ/L = 2(1 − E(k)/K(k)), P/P_c = (2K(k)/π)² (m = k²; the same for pinned
+    and clamped ends, each with its own P_c: π²A/L², 4π²A/L²)."""
+    lo, hi = 1e-14, 0.999
+    for _ in range(200):
+        m = 0.5 * (lo + hi)
+        k, e = _ellip_ke(m)
+        lo, hi = (m, hi) if 2.0 * (1.0 - e / k) < shortening else (lo, m)
+    k, _ = _ellip_ke(0.5 * (lo + hi))
+    return (2.0 * k / math.pi) ** 2
+
+
+def _open(nodes, length=1.0, **sections):
+    d = {"rod": {"topology": "open", "nodes": nodes, "length": length, "perturbation": 1e-3}}
+    for k, v in sections.items():
+        d.setdefault(k, {}).update(v)
+    return tr.scene_from_dict(d)
+
+
+def _elastica(kind, n, th0=0.3):
+    """Relax a rod between two pinned or two clamped ends from the first
+    buckling mode's tangent angle (θ = θ0 cos(πs/L), θ0 sin(2πs/L)); return
+    the end load / P_c and the exact elastica's at the same shortening."""
+    sc = _open(n, drag={"eta1": 10.0}, ends={"start": kind, "end": kind},
+               run={"t_end": 10.0, "output_interval": 0.1})
+    sim = tr.Simulation(sc)
+    h = sc.h
+    sm = h * (np.arange(n - 1) + 0.5)
+    th = th0 * (np.cos(math.pi * sm) if kind == "pinned" else np.sin(2.0 * math.pi * sm))
+    x = np.concatenate([np.zeros((1, 3)), np.cumsum(h * np.stack([np.cos(th), 0 * th, np.sin(th)], 1), 0)])
+    sim.set_state(x=x, project=True)
+    pc = (1.0 if kind == "pinned" else 4.0) * math.pi ** 2
+    prev = math.nan
+    for t in np.arange(1, 100) * 0.1:
+        sim.advance_to(t)
+        d = sim.diagnostics()
+        load = d["end_force_x0"]          # the start support pushes the compressed rod along +x
+        if abs(load - prev) < 1e-11 * pc:
+            break
+        prev = load
+    # equilibrium: the two supports' forces balance, the rod is at rest on its constraints
+    assert abs(d["end_force_x0"] + d["end_force_x1"]) < 1e-9 * pc
+    assert d["edge_error"] < 1e-12
+    return load / pc, elastica_load(1.0 - d["extension"]), d
+
+
+@pytest.mark.parametrize("kind", ["pinned", "clamped"])
+def test_euler_elastica_between_held_ends(kind):
+    # Displacement-controlled Euler buckling (an inextensible rod between held
+    # ends has its shortening fixed): the end load of the relaxed elastica at
+    # Δ/L = 2.2% is (2K/π)²·P_c (P_c = π²A/L² pinned, 4π²A/L² clamped), within
+    # 1% at N = 65 and, extrapolated from N = 33 and 65 (O(h²)), within 1e-4.
+    r33, exact, _ = _elastica(kind, 33)
+    r65, exact65, _ = _elastica(kind, 65)
+    assert exact == pytest.approx(exact65, rel=1e-9)      # the same shortening on both grids
+    rich = (4.0 * r65 - r33) / 3.0
+    print(f"{kind}: P/P_c N=33 {r33:.8f}, N=65 {r65:.8f}, Richardson {rich:.8f}, elastica {exact:.8f}")
+    assert abs(r65 / exact - 1.0) < 1e-2
+    assert abs(rich / exact - 1.0) < 1e-4
+
+
+def _column_rate(load, n):
+    """Growth rate of the tip deflection of a clamped–free column (overdamped)
+    under an axial dead load at its free end, from a straight clamp and a
+    1e-5 deflection."""
+    sc = _open(n, model={"dynamics": "overdamped"}, ends={"start": "clamped", "end_force": [-load, 0.0, 0.0]},
+               run={"t_end": 3.0, "output_interval": 0.5, "dt": 0.005})
+    sim = tr.Simulation(sc)
+    x = sim.snapshot()["x"].copy()
+    s = sc.h * np.arange(n)
+    x[:, 1:] = 0.0
+    x[:, 2] = np.where(s > sc.h, 1e-5 * (1.0 - np.cos(0.5 * math.pi * (s - sc.h) / (1.0 - sc.h))), 0.0)
+    sim.set_state(x=x, project=True)
+    sim.advance_to(0.5)
+    w1 = sim.snapshot()["x"][-1, 2]
+    sim.advance_to(2.5)
+    w2 = sim.snapshot()["x"][-1, 2]
+    return math.log(w2 / w1) / 2.0
+
+
+def test_clamped_free_column_buckles_above_the_euler_load_and_not_below():
+    # Load control, Euler's first case: P_c = π²A/(4L²). At N = 65 a deflection
+    # decays at 0.95 P_c and grows at 1.05 P_c; the load where the rate crosses
+    # zero converges as O(h) (the discrete clamp holds its first edge, half an
+    # edge of arclength), and extrapolated from N = 33 and 65 it is P_c within 1%.
+    pc = math.pi ** 2 / 4.0
+    est = {}
+    for n in (33, 65):
+        lo, hi = _column_rate(0.95 * pc, n), _column_rate(1.05 * pc, n)
+        if n == 65:
+            assert lo < 0.0 < hi
+        est[n] = 0.95 + 0.1 * (-lo) / (hi - lo)
+    rich = 2.0 * est[65] - est[33]
+    print(f"column: P_c estimate / (π²A/4L²): N=33 {est[33]:.5f}, N=65 {est[65]:.5f}, extrapolated {rich:.5f}")
+    assert abs(rich - 1.0) < 1e-2
+
+
+def test_cantilever_reaction_and_tip_deflection():
+    # A clamped cantilever (overdamped) with a small transverse tip load F
+    # (FL²/A = 0.01) at rest: the clamp's reaction is −F (1e-8, every component) and the tip
+    # deflection converges to the beam value FL³/(3A) as O(h) (as the column):
+    # 2.3% short at N = 65; from N = 33 and 65 extrapolated, within 1e-3.
+    f = 0.01
+    tips = {}
+    for n in (33, 65):
+        sc = _open(n, model={"dynamics": "overdamped"}, ends={"start": "clamped", "end_force": [0.0, f, 0.0]},
+                   run={"t_end": 5.0, "output_interval": 0.5})
+        sim = tr.Simulation(sc)
+        sim.advance_to(5.0)
+        d = sim.diagnostics()
+        x = sim.snapshot()["x"]
+        tips[n] = (x[-1, 1] - x[0, 1]) / (f / 3.0)
+    reaction = np.array([d[f"end_force_{c}0"] for c in "xyz"])
+    assert np.max(np.abs(reaction + np.array([0.0, f, 0.0]))) < 1e-8
+    assert [d[f"end_force_{c}1"] for c in "xyz"] == [0.0, f, 0.0]
+    print(f"cantilever: tip / (FL³/3A) N=33 {tips[33]:.5f}, N=65 {tips[65]:.5f}, extrapolated {2 * tips[65] - tips[33]:.5f}")
+    assert abs(tips[65] - 1.0) < 0.03
+    assert abs(2.0 * tips[65] - tips[33] - 1.0) < 1e-3
+
+
+def test_pinned_rod_pulled_at_its_free_end_aligns_and_reacts():
+    # Pinned at s = 0 (free to turn), a force F in a general direction at the
+    # free end (overdamped): the rod comes to rest along F and the pin's reaction is −F (1e-6 of |F|).
+    force = np.array([0.3, -0.2, 0.5])
+    sc = _open(33, model={"dynamics": "overdamped"}, ends={"start": "pinned", "end_force": force.tolist()},
+               run={"t_end": 10.0, "output_interval": 1.0})
+    sim = tr.Simulation(sc)
+    sim.advance_to(10.0)
+    d = sim.diagnostics()
+    reaction = np.array([d[f"end_force_{c}0"] for c in "xyz"])
+    assert np.max(np.abs(reaction + force)) < 1e-6 * np.linalg.norm(force)
+    x = sim.snapshot()["x"]
+    axis = (x[-1] - x[0]) / np.linalg.norm(x[-1] - x[0])
+    assert np.linalg.norm(axis - force / np.linalg.norm(force)) < 1e-6
+    assert d["extension"] == pytest.approx(1.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("model", ["inertial", "overdamped"])
+def test_twisting_a_held_rod_below_the_threshold(model):
+    # Clamped at both ends (slack 1e-5 from the 1e-3 perturbation), the end
+    # turned 0.5 turns over t = 2, then held: Lk = Tw + Wr (Fuller's writhe about
+    # the clamps' axis) is the turns imposed at every output to 1e-9, and at rest
+    # the twist is uniform, ω = 2πn/L within 0.2% (the inertial twist waves still
+    # ringing down; overdamped 1e-7), with Tw = n within 1e-4 (the slack's writhe).
+    over = {"model": {"dynamics": model}, "drag": {"rotational": 0.05, "eta1": 5.0, "eta2": 0.6}}
+    sc = _open(41, length=10.0, ends={"start": "clamped", "end": "clamped", "end_turns": 0.5, "end_turn_time": 2.0},
+               run={"t_end": 30.0, "output_interval": 1.0}, **over)
+    sim = tr.Simulation(sc)
+    lk0 = sim.diagnostics()["Lk"]
+    assert abs(lk0) < 1e-12
+    for t in np.arange(1, 31) * 1.0:
+        sim.advance_to(t)
+        d = sim.diagnostics()
+        assert abs(d["Lk"] - 0.5 * min(t / 2.0, 1.0)) < 1e-9
+    om = sim.snapshot()["omega"]
+    print(f"{model}: Tw {d['Tw']:.8f} Wr {d['Wr']:.2e} ω spread {om.max() - om.min():.2e}")
+    assert abs(d["Tw"] - 0.5) < 1e-4
+    assert np.max(np.abs(om - 2.0 * math.pi * 0.5 / 10.0)) < 2e-3 * (2.0 * math.pi * 0.5 / 10.0)
+    assert d["end_moment1"] == pytest.approx(2.0 * math.pi * 0.5 / 10.0, rel=1e-3)
+
+
+def test_twisting_a_held_rod_with_slack_writhes_and_keeps_lk():
+    # An arc (4% slack) clamped at both ends and turned 5 turns over t = 5, with
+    # contact on: the rod writhes (Wr > 0.05) and Lk − Lk(0) is the turns imposed
+    # to 1e-9 at every output (no strand passes: the closest approach stays
+    # above the contact diameter); edges to 1e-12.
+    sc = tr.scene_from_dict({
+        "rod": {"topology": "open", "nodes": 65, "length": 2 * math.pi, "shape": "arc", "arc_angle": 1.0},
+        "drag": {"eta1": 5.0}, "contact": {"enabled": True},
+        "ends": {"start": "clamped", "end": "clamped", "end_turns": 5.0, "end_turn_time": 5.0},
+        "run": {"t_end": 40.0, "output_interval": 2.0}})
+    sim = tr.Simulation(sc)
+    lk0 = sim.diagnostics()["Lk"]
+    for t in np.arange(1, 21) * 2.0:
+        sim.advance_to(t)
+        d = sim.diagnostics()
+        assert abs(d["Lk"] - lk0 - 5.0 * min(t / 5.0, 1.0)) < 1e-9
+        assert d["min_distance"] > 2.0 * sc.contact_radius * 0.5
+        assert d["edge_error"] < 1e-12
+    print(f"slack: Tw {d['Tw']:.5f} Wr {d['Wr']:.5f} Lk−Lk0 {d['Lk'] - lk0:.12f}")
+    assert d["Wr"] > 0.05
+
+
+def test_ends_bad_input_names_the_key():
+    base = {"rod": {"topology": "open", "nodes": 16}}
+
+    def err(**sec):
+        raw = {k: dict(v) for k, v in base.items()}
+        for k, v in sec.items():
+            raw.setdefault(k, {}).update(v)
+        with pytest.raises(SceneError) as e:
+            tr.scene_from_dict(raw)
+        return str(e.value)
+
+    assert "ends.start" in err(rod={"topology": "closed"}, ends={"start": "clamped"})
+    assert "implicit" in err(run={"integrator": "rk4"}, ends={"start": "clamped"})
+    assert "ends.start_force" in err(ends={"start": "pinned", "start_force": [1.0, 0.0, 0.0]})
+    assert "ends.end_moment" in err(ends={"end": "clamped", "end_moment": 1.0})
+    assert "ends.end_turn_time" in err(ends={"end": "clamped", "end_turns": 2.0})
+    assert "ends.end_turn_rate" in err(ends={"end": "clamped", "end_turns": 2.0, "end_turn_time": 1.0,
+                                             "end_turn_rate": 1.0})
+    assert "rod.perturbation" in err(rod={"perturbation": 0.0}, ends={"start": "pinned", "end": "clamped"})
+    assert "growth.rate" in err(growth={"rate": 0.1}, ends={"end_force": [0.0, 0.0, 1.0]})
+    assert "ends.middle" in err(ends={"middle": "free"})
+    assert "expected one of" in err(ends={"start": "glued"})
