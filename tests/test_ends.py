@@ -53,7 +53,7 @@ def _elastica(kind, n, th0=0.3):
                run={"t_end": 10.0, "output_interval": 0.1})
     sim = tr.Simulation(sc)
     h = sc.h
-    sm = h * (np.arange(n - 1) + 0.5)
+    sm = sc.s0 + h * (np.arange(n - 1) + 0.5)      # edge midpoints (a clamp point is its edge's midpoint)
     th = th0 * (np.cos(math.pi * sm) if kind == "pinned" else np.sin(2.0 * math.pi * sm))
     x = np.concatenate([np.zeros((1, 3)), np.cumsum(h * np.stack([np.cos(th), 0 * th, np.sin(th)], 1), 0)])
     sim.set_state(x=x, project=True)
@@ -95,9 +95,9 @@ def _column_rate(load, n):
                run={"t_end": 3.0, "output_interval": 0.5, "dt": 0.005})
     sim = tr.Simulation(sc)
     x = sim.snapshot()["x"].copy()
-    s = sc.h * np.arange(n)
+    s = sc.s0 + sc.h * np.arange(n)
     x[:, 1:] = 0.0
-    x[:, 2] = np.where(s > sc.h, 1e-5 * (1.0 - np.cos(0.5 * math.pi * (s - sc.h) / (1.0 - sc.h))), 0.0)
+    x[2:, 2] = 1e-5 * (1.0 - np.cos(0.5 * math.pi * s[2:]))     # the clamp's two nodes straight
     sim.set_state(x=x, project=True)
     sim.advance_to(0.5)
     w1 = sim.snapshot()["x"][-1, 2]
@@ -109,8 +109,8 @@ def _column_rate(load, n):
 def test_clamped_free_column_buckles_above_the_euler_load_and_not_below():
     # Load control, Euler's first case: P_c = π²A/(4L²). At N = 65 a deflection
     # decays at 0.95 P_c and grows at 1.05 P_c; the load where the rate crosses
-    # zero converges as O(h) (the discrete clamp holds its first edge, half an
-    # edge of arclength), and extrapolated from N = 33 and 65 it is P_c within 1%.
+    # zero is P_c within 1e-3 at N = 33 and 65 (the clamp point is the midpoint of
+    # the held edge), and extrapolated (O(h²)) within 1%.
     pc = math.pi ** 2 / 4.0
     est = {}
     for n in (33, 65):
@@ -118,21 +118,24 @@ def test_clamped_free_column_buckles_above_the_euler_load_and_not_below():
         if n == 65:
             assert lo < 0.0 < hi
         est[n] = 0.95 + 0.1 * (-lo) / (hi - lo)
-    rich = 2.0 * est[65] - est[33]
+    rich = (4.0 * est[65] - est[33]) / 3.0
     print(f"column: P_c estimate / (π²A/4L²): N=33 {est[33]:.5f}, N=65 {est[65]:.5f}, extrapolated {rich:.5f}")
+    assert abs(est[33] - 1.0) < 1e-3 and abs(est[65] - 1.0) < 1e-3
     assert abs(rich - 1.0) < 1e-2
 
 
 def test_cantilever_reaction_and_tip_deflection():
     # A clamped cantilever (overdamped) with a small transverse tip load F
     # (FL²/A = 0.01) at rest: the clamp's reaction is −F (1e-8, every component) and the tip
-    # deflection converges to the beam value FL³/(3A) as O(h) (as the column):
-    # 2.3% short at N = 65; from N = 33 and 65 extrapolated, within 1e-3.
+    # deflection converges to the beam value FL³/(3A) as O(h²): within 1e-3 at
+    # N = 33 and 65, and extrapolated within 1e-4.
     f = 0.01
     tips = {}
     for n in (33, 65):
+        # (a fixed step from a straight rod: at rest the implicit step's fixed point is the exact
+        # equilibrium, while the adaptive step lets the rod creep at its error floor, 1e-6·L per step)
         sc = _open(n, model={"dynamics": "overdamped"}, ends={"start": "clamped", "end_force": [0.0, f, 0.0]},
-                   run={"t_end": 5.0, "output_interval": 0.5})
+                   rod={"perturbation": 0.0}, run={"t_end": 5.0, "output_interval": 0.5, "dt": 0.003})
         sim = tr.Simulation(sc)
         sim.advance_to(5.0)
         d = sim.diagnostics()
@@ -141,9 +144,10 @@ def test_cantilever_reaction_and_tip_deflection():
     reaction = np.array([d[f"end_force_{c}0"] for c in "xyz"])
     assert np.max(np.abs(reaction + np.array([0.0, f, 0.0]))) < 1e-8
     assert [d[f"end_force_{c}1"] for c in "xyz"] == [0.0, f, 0.0]
-    print(f"cantilever: tip / (FL³/3A) N=33 {tips[33]:.5f}, N=65 {tips[65]:.5f}, extrapolated {2 * tips[65] - tips[33]:.5f}")
-    assert abs(tips[65] - 1.0) < 0.03
-    assert abs(2.0 * tips[65] - tips[33] - 1.0) < 1e-3
+    rich = (4.0 * tips[65] - tips[33]) / 3.0
+    print(f"cantilever: tip / (FL³/3A) N=33 {tips[33]:.6f}, N=65 {tips[65]:.6f}, Richardson {rich:.6f}")
+    assert abs(tips[33] - 1.0) < 1e-3 and abs(tips[65] - 1.0) < 1e-3
+    assert abs(rich - 1.0) < 1e-4
 
 
 def test_pinned_rod_pulled_at_its_free_end_aligns_and_reacts():
@@ -180,7 +184,7 @@ def test_twisting_a_held_rod_below_the_threshold(model):
         sim.advance_to(t)
         d = sim.diagnostics()
         assert abs(d["Lk"] - 0.5 * min(t / 2.0, 1.0)) < 1e-9
-    om = sim.snapshot()["omega"]
+    om = sim.snapshot()["omega"][1:-1]           # the end vertices lie beyond the clamp points
     print(f"{model}: Tw {d['Tw']:.8f} Wr {d['Wr']:.2e} ω spread {om.max() - om.min():.2e}")
     assert abs(d["Tw"] - 0.5) < 1e-4
     assert np.max(np.abs(om - 2.0 * math.pi * 0.5 / 10.0)) < 2e-3 * (2.0 * math.pi * 0.5 / 10.0)

@@ -11,7 +11,7 @@ t_s, length_m (physical time in s and contour length in m of a scene in
 physical units, NaN otherwise), end_force_{x,y,z}{0,1} (the force on the rod
 at its start (0) and end (1): a held end's reaction, a free end's applied
 load), end_moment0/1 (the twisting moment C(ω − ω0) at each end), extension
-(end-to-end distance); NaN on closed rods. With the start clamped, Wr is
+(end-to-end distance, between the clamp points of clamped ends); NaN on closed rods. With the start clamped, Wr is
 Fuller's writhe relative to the start clamp's tangent and Lk = Tw + Wr (a
 topological invariant while the far end's tangent is held too).
 """
@@ -64,14 +64,14 @@ def bending_energy(x, h, gamma, closed) -> float:
     return float(np.sum(np.einsum("ij,ij->i", kb, kb)) / (2.0 * gamma * h))
 
 
-def twist_energy(omega, h, omega0, closed) -> float:
-    w = vertex_weights(len(omega), closed)
+def twist_energy(omega, h, omega0, closed, weights=None) -> float:
+    w = vertex_weights(len(omega), closed) if weights is None else weights
     return float(0.5 * h * np.sum(w * (omega - omega0) ** 2))
 
 
-def total_twist(omega, h, closed) -> float:
-    """Tw = (1/2π)∫ω ds (trapezoid on open rods)."""
-    w = vertex_weights(len(omega), closed)
+def total_twist(omega, h, closed, weights=None) -> float:
+    """Tw = (1/2π)∫ω ds (trapezoid on open rods; `weights`: a turned end's vertex left out)."""
+    w = vertex_weights(len(omega), closed) if weights is None else weights
     return float(h * np.sum(w * omega) / (2.0 * math.pi))
 
 
@@ -106,13 +106,14 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
     h = snap["h"]
     le = np.linalg.norm(edges(x, closed), axis=1)
     d = {"t": snap["t"]}
-    d["Tw"] = total_twist(omega, h, closed)
+    tw_w = snap.get("twist_weights")
+    d["Tw"] = total_twist(omega, h, closed, tw_w)
     d["Wr"] = fuller_writhe(x, snap["writhe_axis"]) if "writhe_axis" in snap else writhe(x, closed=closed)
     d["Lk"] = d["Tw"] + d["Wr"]
     d["kinetic"] = 0.0 if overdamped else kinetic_energy(v, h, closed)
     d["spin"] = 0.0 if overdamped else spin_energy(spin, h)
     d["bending"] = bending_energy(x, h, gamma, closed)
-    d["twist"] = twist_energy(omega, h, omega0, closed)
+    d["twist"] = twist_energy(omega, h, omega0, closed, tw_w)
     d["contact_energy"] = float(snap.get("contact_energy", 0.0))
     d["energy"] = d["kinetic"] + d["spin"] + d["bending"] + d["twist"] + d["contact_energy"]
     d["length"] = float(np.sum(le))

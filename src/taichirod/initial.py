@@ -53,7 +53,7 @@ def initial_centreline(scene: Scene) -> np.ndarray:
     rod = scene.rod
     n = rod.nodes
     h = scene.h
-    s = h * np.arange(n)
+    s = h * np.arange(n) + scene.s0
     x = np.zeros((n, 3))
     if rod.shape == "circle":
         radius = h / (2.0 * math.sin(math.pi / n))      # chord h exactly
@@ -77,7 +77,7 @@ def initial_twist(scene: Scene) -> np.ndarray:
     rod = scene.rod
     n = rod.nodes
     L = rod.length
-    s = scene.h * np.arange(n)
+    s = scene.h * np.arange(n) + scene.s0
     total = scene.twist.total
     if total is None:
         omega = np.full(n, scene.material.omega0)

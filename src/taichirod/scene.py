@@ -258,9 +258,23 @@ class Scene:
 
     @property
     def h(self) -> float:
-        """Edge length at t = 0."""
-        n_edges = self.rod.nodes if self.closed else self.rod.nodes - 1
+        """Edge length at t = 0. A clamped end's clamp point is the midpoint of
+        its held edge, so each clamp adds half an edge outside the rod's length."""
+        n_edges = self.rod.nodes if self.closed else self.rod.nodes - 1 - 0.5 * self.clamps
         return self.rod.length / n_edges
+
+    @property
+    def clamps(self) -> int:
+        """Number of clamped ends (0 on closed rods)."""
+        if self.closed:
+            return 0
+        return sum(getattr(self.ends, w) == "clamped" for w in ("start", "end"))
+
+    @property
+    def s0(self) -> float:
+        """Arclength of node 0: −h/2 with the start clamped (its clamp point is
+        the midpoint of the first edge), else 0."""
+        return -0.5 * self.h if (not self.closed and self.ends.start == "clamped") else 0.0
 
     @property
     def contact_radius(self) -> float:

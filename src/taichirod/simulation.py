@@ -477,8 +477,9 @@ class Simulation:
         """The force on the rod at each end (a held end's: the support's
         reaction, minus the total force of the rod on its held nodes; a free
         end's: the applied load), the twisting moment C(ω − ω0) there, the
-        end-to-end distance and, with the start clamped, the clamp's tangent
-        (the axis of the Fuller writhe)."""
+        end-to-end distance (between the clamp points: a clamped end's is the
+        midpoint of its held edge), the trapezoid weights of Tw and, with the
+        start clamped, the clamp's tangent (the axis of the Fuller writhe)."""
         force = np.zeros((2, 3))
         held = (0, 0)
         if wf is not None:
@@ -488,8 +489,18 @@ class Simulation:
                     force[k] = -wf[rod, nodes].sum(axis=0)
                 else:
                     force[k] = p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3]
-        out = {"end_force": force, "end_moment": np.array([omega[0], omega[-1]]) - p[L.P_OMEGA0],
-               "extension": float(np.linalg.norm(x[-1] - x[0]))}
+        # a turned end's vertex lies beyond its clamp point (the midpoint of the end edge): its twist is the
+        # clamp's, so Tw and the twist energy leave it out and the end moment is read at the next vertex
+        turned = (p[L.P_TWC0] > 0, p[L.P_TWC1] > 0) if wf is not None else (False, False)
+        weights = D.vertex_weights(self.n, False)
+        moment = np.array([omega[1] if turned[0] else omega[0], omega[-2] if turned[1] else omega[-1]])
+        for k, i in ((0, 0), (1, -1)):
+            if turned[k]:
+                weights[i] = 0.0
+        a = 0.5 * (x[0] + x[1]) if held[0] == 2 else x[0]          # the clamp points
+        b = 0.5 * (x[-1] + x[-2]) if held[1] == 2 else x[-1]
+        out = {"end_force": force, "end_moment": moment - p[L.P_OMEGA0], "extension": float(np.linalg.norm(b - a)),
+               "twist_weights": weights}
         if held[0] == 2:
             t0 = x[1] - x[0]
             out["writhe_axis"] = t0 / np.linalg.norm(t0)

@@ -137,16 +137,15 @@ def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), ds
 def _dminus_spin(ws: ti.template(), par: ti.template(), b, i, n, h, slot: ti.template(), closed: ti.template(),
                  feats: ti.template()):
     """(m_i − m_{i−1})/h at vertex i (0 at an open rod's ends, where ω is held;
-    at a clamped end the half cell's flux: 2(m_0 − Ω_0)/h, 2(Ω_1 − m_{n−2})/h
-    with Ω the clamp's spin)."""
+    next to a turned end the end edge's spin is the clamp's, Ω)."""
     r = 0.0
     if ti.static(closed) or (i >= 1 and i <= n - 2):
         r = (ws[b, i, slot] - ws[b, _wrap(i - 1, n, closed), slot]) / h
     if ti.static(feats & L.F_ENDS):
-        if i == 0 and par[b, L.P_TWC0] > 0.0:
-            r = 2.0 * (ws[b, 0, slot] - par[b, L.P_DOM0]) / h
-        if i == n - 1 and par[b, L.P_TWC1] > 0.0:
-            r = 2.0 * (par[b, L.P_DOM1] - ws[b, n - 2, slot]) / h
+        if i == 1 and par[b, L.P_TWC0] > 0.0:
+            r = (ws[b, 1, slot] - par[b, L.P_DOM0]) / h
+        if i == n - 2 and par[b, L.P_TWC1] > 0.0:
+            r = (par[b, L.P_DOM1] - ws[b, n - 3, slot]) / h
     return r
 
 
@@ -227,14 +226,12 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
                 if i == 0 or i >= n - 2:
                     off = 0.0
             if ti.static(feats & L.F_ENDS):
-                # a clamped end's half cell (row halved, symmetric): (½ + c)ω_0 − cω_1 = ½ω*_0 + …
-                if i == 0 and par[b, L.P_TWC0] > 0.0:
-                    diag = 0.5 + c
-                    off = -c
-                if i == n - 1 and par[b, L.P_TWC1] > 0.0:
-                    diag = 0.5 + c
-                if i == n - 2 and par[b, L.P_TWC1] > 0.0:
-                    off = -c
+                # next to a turned end the flux through the end edge is the clamp's spin (on the
+                # right-hand side): (1 + c)ω_1 − cω_2 = …; the end vertex is outside the rod (identity row)
+                if (i == 1 and par[b, L.P_TWC0] > 0.0) or (i == n - 2 and par[b, L.P_TWC1] > 0.0):
+                    diag = 1.0 + c
+                if i == 1 and par[b, L.P_TWC0] > 0.0 and i == n - 2 and par[b, L.P_TWC1] > 0.0:
+                    diag = 1.0
             ws[b, i, L.S_BA] = diag
             ws[b, i, L.S_BB] = off
             ws[b, i, L.S_BC] = 0.0
@@ -283,25 +280,26 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
 def _twist_rhs_ends(ws: ti.template(), par: ti.template(), b, i, n, tau, h, c, c1, rhs, feats: ti.template()):
     """The twist system's right-hand side next to an open rod's ends ([ends]):
     a held ω (free or pinned end: ω0 + M/C) is its row's value and moves to the
-    neighbour's row; a clamped end's half cell takes the clamp's spin Ω as a flux,
-    (½ + c)ω_0 − cω_1 = ½ω*_0 + c′m*_0/h − τΩ_0/h (and mirrored at s = L)."""
+    neighbour's row. At a turned end the end edge's spin is the clamp's, Ω (the
+    midpoint of a clamp's held edge is its clamp point), so vertex 1 gets
+    ω_1 = ω*_1 + τ(m_1 − Ω_0)/h: (1 + c)ω_1 − cω_2 = ω*_1 + c′m*_1/h − τΩ_0/h
+    (mirrored at s = L); the end vertex beyond it keeps its value."""
     r = rhs
     tw0 = par[b, L.P_TWC0] > 0.0
     tw1 = par[b, L.P_TWC1] > 0.0
     if i == 0:
-        if tw0:
-            r = 0.5 * ws[b, 0, L.S_WS] - tau * par[b, L.P_DOM0] / h
-            if ti.static(not (feats & L.F_OVERDAMPED)):
-                r += c1 * ws[b, 0, L.S_MS] / h
-        else:
-            r = par[b, L.P_WEND0]
+        r = ws[b, 0, L.S_WS] if tw0 else par[b, L.P_WEND0]
     if i == n - 1:
-        if tw1:
-            r = 0.5 * ws[b, n - 1, L.S_WS] + tau * par[b, L.P_DOM1] / h
-            if ti.static(not (feats & L.F_OVERDAMPED)):
-                r -= c1 * ws[b, n - 2, L.S_MS] / h
-        else:
-            r = par[b, L.P_WEND1]
+        r = ws[b, n - 1, L.S_WS] if tw1 else par[b, L.P_WEND1]
+    # (the interior rhs took c′(m*_1 − Ω_0)/h through `_dminus_spin`; the clamp's Ω is not a state)
+    if i == 1 and tw0:
+        r -= tau * par[b, L.P_DOM0] / h
+        if ti.static(not (feats & L.F_OVERDAMPED)):
+            r += c1 * par[b, L.P_DOM0] / h
+    if i == n - 2 and tw1:
+        r += tau * par[b, L.P_DOM1] / h
+        if ti.static(not (feats & L.F_OVERDAMPED)):
+            r -= c1 * par[b, L.P_DOM1] / h
     if i == 1 and not tw0:
         r += c * par[b, L.P_WEND0]
     if i == n - 2 and not tw1:
@@ -344,6 +342,11 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
             if ti.static(closed) or i < ne:
                 dw = ws[b, _wrap(i + 1, n, closed), L.S_BR] - ws[b, i, L.S_BR]
                 m = (ws[b, i, L.S_MS] + tau * dw / par[b, L.P_H]) / (1.0 + tau * par[b, L.P_ETA2])
+            if ti.static(feats & L.F_ENDS):         # a turned end's edge spins with its clamp
+                if i == 0 and par[b, L.P_TWC0] > 0.0:
+                    m = par[b, L.P_DOM0]
+                if i == n - 2 and par[b, L.P_TWC1] > 0.0:
+                    m = par[b, L.P_DOM1]
         ws[b, i, L.S_MS] = m
     for b, i in ti.ndrange((b0, b1), n):
         ws[b, i, L.S_WS] = ws[b, i, L.S_BR]
@@ -445,7 +448,11 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
                                 wv[b, _wrap(i + 1, n, closed), L.V_XS] - wv[b, i, L.V_XS],
                                 h, par[b, L.P_GINV], ws[b, i, L.S_WS], par[b, L.P_OMEGA0], 1.0)
         elif ti.static(not closed):
-            e += 0.25 * h * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0]) ** 2
+            w = 0.25 * h * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0]) ** 2
+            if ti.static(feats & L.F_ENDS):      # a turned end's vertex is outside the rod (its clamp's)
+                if (i == 0 and par[b, L.P_TWC0] > 0.0) or (i == n - 1 and par[b, L.P_TWC1] > 0.0):
+                    w = 0.0
+            e += w
     if ti.static(feats & L.F_ENDS):          # the potential of the applied end forces
         e -= ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]]).dot(wv[b, 0, L.V_XS])
         e -= ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]]).dot(wv[b, n - 1, L.V_XS])
@@ -643,10 +650,10 @@ def _twist_diffusion(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.
         r = (ws[b, _wrap(i + 1, n, closed), L.S_WS] - 2.0 * ws[b, i, L.S_WS]
              + ws[b, _wrap(i - 1, n, closed), L.S_WS]) / (par[b, L.P_ZROT] * h * h)
     if ti.static(feats & L.F_ENDS):
-        if i == 0 and par[b, L.P_TWC0] > 0.0:
-            r = 2.0 * ((ws[b, 1, L.S_WS] - ws[b, 0, L.S_WS]) / (par[b, L.P_ZROT] * h) - par[b, L.P_DOM0]) / h
-        if i == n - 1 and par[b, L.P_TWC1] > 0.0:
-            r = 2.0 * (par[b, L.P_DOM1] - (ws[b, n - 1, L.S_WS] - ws[b, n - 2, L.S_WS]) / (par[b, L.P_ZROT] * h)) / h
+        if i == 1 and par[b, L.P_TWC0] > 0.0:
+            r = ((ws[b, 2, L.S_WS] - ws[b, 1, L.S_WS]) / (par[b, L.P_ZROT] * h) - par[b, L.P_DOM0]) / h
+        if i == n - 2 and par[b, L.P_TWC1] > 0.0:
+            r = (par[b, L.P_DOM1] - (ws[b, n - 2, L.S_WS] - ws[b, n - 3, L.S_WS]) / (par[b, L.P_ZROT] * h)) / h
     return r
 
 
