@@ -280,7 +280,7 @@ def _wait_frames(proc: subprocess.Popen, pvd: Path, n: int, timeout=120.0) -> in
     raise AssertionError("no frames appeared")
 
 
-@pytest.mark.parametrize("kill_at", [12, 33])
+@pytest.mark.parametrize("kill_at", [pytest.param(12, marks=pytest.mark.slow), 33])   # (12: the same law, slow)
 def test_sigkill_leaves_readable_output_and_resume_completes(kill_at, long_reference, tmp_path, capsys):
     scene, ref = long_reference
     out = tmp_path / "run"
@@ -301,7 +301,8 @@ def test_sigkill_leaves_readable_output_and_resume_completes(kill_at, long_refer
     assert_same_diagnostics(out, ref)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", [pytest.param(signal.SIGINT, marks=pytest.mark.slow), signal.SIGTERM],
+                         ids=["SIGINT", "SIGTERM"])   # (SIGINT: the same path, slow)
 def test_signal_writes_checkpoint_and_resume_finishes(sig, long_reference, tmp_path, capsys):
     scene, ref = long_reference
     out = tmp_path / "run"
