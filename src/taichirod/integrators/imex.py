@@ -230,8 +230,6 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
                 # right-hand side): (1 + c)ω_1 − cω_2 = …; the end vertex is outside the rod (identity row)
                 if (i == 1 and par[b, L.P_TWC0] > 0.0) or (i == n - 2 and par[b, L.P_TWC1] > 0.0):
                     diag = 1.0 + c
-                if i == 1 and par[b, L.P_TWC0] > 0.0 and i == n - 2 and par[b, L.P_TWC1] > 0.0:
-                    diag = 1.0
             ws[b, i, L.S_BA] = diag
             ws[b, i, L.S_BB] = off
             ws[b, i, L.S_BC] = 0.0
