@@ -184,10 +184,10 @@ class Simulation:
         x = np.stack([initial_centreline(sc) for sc in self.scenes])
         omega = np.stack([initial_twist(sc) for sc in self.scenes])
         if self.feats & L.F_ENDS:
-            # the ends' twist: ω0 + M/C where it is held, the neighbour's where a clamp turns it
+            # the ends' twist: ω0 + M/C where it is held, the neighbour's where the end is turned
             for k, i, j in ((0, 0, 1), (1, -1, -2)):
-                clamped = par[:, L.P_TWC0 + k] > 0
-                omega[:, i] = np.where(clamped, omega[:, j], par[:, L.P_WEND0 + k])
+                spun = par[:, L.P_TWC0 + k] > 0
+                omega[:, i] = np.where(spun, omega[:, j], par[:, L.P_WEND0 + k])
         self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(omega.shape), project=True)
 
     # -- memory -------------------------------------------------------------
@@ -491,12 +491,11 @@ class Simulation:
                     force[k] = p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3]
         # a turned end's vertex lies beyond its clamp point (the midpoint of the end edge): its twist is the
         # clamp's, so Tw and the twist energy leave it out and the end moment is read at the next vertex
-        turned = (p[L.P_TWC0] > 0, p[L.P_TWC1] > 0) if wf is not None else (False, False)
+        spun = (p[L.P_TWC0] > 0, p[L.P_TWC1] > 0) if wf is not None else (False, False)
         weights = D.vertex_weights(self.n, False)
-        moment = np.array([omega[1] if turned[0] else omega[0], omega[-2] if turned[1] else omega[-1]])
-        for k, i in ((0, 0), (1, -1)):
-            if turned[k]:
-                weights[i] = 0.0
+        weights[0] *= not spun[0]
+        weights[-1] *= not spun[1]
+        moment = np.array([omega[1] if spun[0] else omega[0], omega[-2] if spun[1] else omega[-1]])
         a = 0.5 * (x[0] + x[1]) if held[0] == 2 else x[0]          # the clamp points
         b = 0.5 * (x[-1] + x[-2]) if held[1] == 2 else x[-1]
         out = {"end_force": force, "end_moment": moment - p[L.P_OMEGA0], "extension": float(np.linalg.norm(b - a)),
