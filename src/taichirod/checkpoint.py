@@ -32,7 +32,7 @@ from .errors import UserError
 
 CHECKPOINT_NAME = "checkpoint.npz"
 FORMAT = "taichirod-checkpoint"
-FORMAT_VERSION = 3          # 2: the implicit integrator's state in `par`, `t` stored; 3: [ends] slots in `par`
+FORMAT_VERSION = 4          # 2: the implicit integrator's state in `par`, `t` stored; 3: [ends] slots in `par`; 4: [thermal] slots
 
 # why a checkpoint was written
 PERIODIC, FINAL, INTERRUPT, BLOWUP, INITIAL = "periodic", "final", "interrupt", "blowup", "initial"

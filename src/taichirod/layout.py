@@ -20,6 +20,7 @@ F_ANISO = 2        # resistive-force drag, ζ∥ ≠ ζ⊥
 F_BODY = 4         # uniform body force
 F_OVERDAMPED = 8   # no inertia: velocity = mobility × force
 F_ENDS = 16        # held (pinned/clamped), loaded or turned ends of an open rod ([ends])
+F_THERMAL = 32     # thermal noise ([thermal]): random forces and torques, the Fixman force, one-stage scheme
 
 # vec3 work slots
 V_XS = 0     # stage position (nodes)
@@ -43,7 +44,10 @@ V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
 V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
 V_E = 18     # edge vector e_j (lean evaluation)
 V_F = 19     # total node force q + tension forces (F_ENDS: the reactions of held nodes)
-NV = 20
+# thermal noise (F_THERMAL)
+V_NZ = 20    # the step's random force on each node (isotropic part; nodes)
+V_FXE = 21   # ∂U_F/∂e_j of the Fixman potential (edges)
+NV = 22
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)
@@ -82,7 +86,14 @@ S_IL = 37    # 1/l_j (lean evaluation)
 S_TA = 38    # tension matrix, factored once per evaluation: sub-diagonal a_j and 1/pivot (lean)
 S_TIM = 39
 S_UMIN = 40   # closest interacting contact neighbour of each node (lean evaluation)
-NS = 41
+# thermal noise (F_THERMAL)
+S_NZ = 41    # the step's random spin rate on each edge (inertial: ṁ; overdamped: m)
+S_FA = 42    # Fixman: forward and backward pivots of the constraint Gram matrix G (edges)
+S_FB = 43
+S_FW = 44    # ∂U_F/∂c_v, c_v = t_{v−1}·t_v (vertices)
+S_FP = 45    # closed rods: T⁻¹e_0 and T⁻¹e_{n−1} (T: G without its corners)
+S_FQ = 46
+NS = 47
 
 # per-rod parameters
 P_H = 0       # edge length h(t) at the start of the current step
@@ -148,4 +159,9 @@ P_DOM0 = 61     # the clamp's mean rotation rate over the current attempt (exact
 P_DOM1 = 62
 P_EF0 = 63      # applied end force at the start (3 slots), at the end (3 slots)
 P_EF1 = 66
-NP = 69
+# thermal noise (F_THERMAL)
+P_KT = 69       # kT (0: no noise on this rod)
+P_SEED = 70     # the noise seed (an integer) and the rod's stream (its index in the batch)
+P_STREAM = 71
+P_FIXMAN = 72   # 1: add the Fixman force (kT/2)∇ln det G
+NP = 73

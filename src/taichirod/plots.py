@@ -20,6 +20,14 @@ absolute arclength s = 0 .. max_t L(t), with a spacing no coarser than the fines
 (at most 4097 points); grid points beyond a frame's own length L(t) are NaN (blank in the
 picture), so a growing rod shows its growth. For an inextensible run this is simply s = 0 .. L.
 
+With `--stats [--t-eq T]` (equilibrium statistics of a thermal run, `taichirod.stats`), instead:
+
+  tangent_correlation.png  C_k = <t_i . t_{i+k}> over frames with t >= T (block-averaged error bars)
+                           against s = k h on a log scale, the fitted exp(-s/Lp) and, in the title,
+                           Lp ± its block error and the per-joint -h/ln<cos phi> (open rods: <R^2>);
+  twist_writhe_hist.png    histograms of Tw and Wr over the diagnostics rows with t >= T, mean and
+                           variance in the legends.
+
 No matplotlib import at module import time (the CLI stays fast); figures are drawn on
 `matplotlib.figure.Figure` with the Agg canvas directly, never touching pyplot's global state.
 """
@@ -223,6 +231,94 @@ def make_plots(out, dpi: int = 120) -> list[Path]:
     return written
 
 
+# --------------------------------------------------------------------------- equilibrium statistics
+
+
+def plot_tangent_correlation(k, c, se, fit, path: Path, dpi: int = 120, title: str = "",
+                             r2: tuple | None = None) -> Path:
+    """log C_k against s = k h with error bars, the fitted exp(-s/Lp), the fit range shaded."""
+    h = fit.h
+    kshow = int(min(len(k) - 1, max(3 * fit.kmax, 10)))
+    ks, cs = np.asarray(k[: kshow + 1]), np.asarray(c[: kshow + 1])
+    es = np.nan_to_num(np.asarray(se[: kshow + 1], dtype=float), nan=0.0)
+    pos = cs > 0
+    fig = _figure(7.0, 5.0)
+    ax = fig.subplots()
+    ax.errorbar(ks[pos] * h, cs[pos], yerr=np.minimum(es[pos], 0.999 * cs[pos]), fmt="o", ms=3.5, color="black",
+                ecolor="0.4", capsize=2, lw=1.0, label="C_k (± block s.e.)")
+    s = np.linspace(0.0, ks[-1] * h, 200)
+    if math.isfinite(fit.lp) and fit.lp > 0:
+        ax.plot(s, np.exp(-s / fit.lp), "-", color="tab:red", lw=1.6, label=f"exp(−s/Lp), Lp = {fit.lp:.4g}")
+    ax.axvspan(0.0, fit.kmax * h, color="tab:red", alpha=0.08, label=f"fit range k ≤ {fit.kmax}")
+    ax.set_yscale("log")
+    ax.set_xlabel("s = k h (arclength separation)")
+    ax.set_ylabel(r"$C_k = \langle \mathbf{t}_i \cdot \mathbf{t}_{i+k} \rangle$")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize="small")
+
+    def pm(v, e):
+        return f"{v:.4g} ± {e:.2g}" if math.isfinite(e) else f"{v:.4g} (± n/a)"
+
+    lines = [f"Lp = {pm(fit.lp, fit.lp_err)} (fit), −h/ln⟨cos φ⟩ = {pm(fit.lp_joint, fit.lp_joint_err)}"]
+    if r2 is not None:
+        lines.append(f"⟨R²⟩ = {pm(*r2[:2])}, worm-like chain at this Lp: {r2[2]:.4g}")
+    ax.set_title("\n".join(([title] if title else []) + lines), fontsize="medium")
+    return _save(fig, path, dpi)
+
+
+def plot_twist_writhe_hist(hists: dict, path: Path, dpi: int = 120, title: str = "") -> Path:
+    """Side-by-side histograms (one per column) with mean and variance in each legend."""
+    cols = list(hists)
+    fig = _figure(4.0 * max(1, len(cols)) + 1.0, 4.2)
+    axes = np.atleast_1d(fig.subplots(1, len(cols)))
+    for ax, col in zip(axes, cols):
+        hh = hists[col]
+        ax.stairs(hh.counts, hh.edges, fill=True, color="0.75", edgecolor="black", lw=1.0,
+                  label=f"{int(hh.counts.sum())} rows")
+        ax.axvline(hh.mean, color="tab:red", lw=1.6, label=f"mean = {hh.mean:.4g}\nvar = {hh.var:.4g}")
+        ax.set_xlabel(col)
+        ax.set_ylabel("rows")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+        ax.set_title(f"{col} histogram")
+    if title:
+        fig.suptitle(title, fontsize="medium")
+    return _save(fig, path, dpi)
+
+
+def make_stats_plots(out, t_eq: float = 0.0, dpi: int = 120) -> list[Path]:
+    """tangent_correlation.png and twist_writhe_hist.png of the frames / diagnostics rows with t >= t_eq
+    (see the module docstring and `taichirod.stats`); every number is computed before anything is
+    written, so bad input (no frames after t_eq, a changing node count) writes nothing."""
+    from . import stats
+
+    out = Path(out)
+    times, x, closed = stats.load_frames(out, t_eq)
+    hists = stats.histograms(out, t_eq, columns=("Tw", "Wr"))
+    if x.shape[1] < 3:
+        raise UserError(f"{out}: a rod of {x.shape[1]} nodes has no joints: no tangent correlation")
+    k, c, se = stats.tangent_correlation(x, closed)
+    try:
+        fit = stats.persistence_length(x, closed)
+    except ValueError as exc:
+        raise UserError(f"{out}: cannot fit a persistence length ({exc})") from None
+    r2 = None
+    if not closed:
+        r2_mean, r2_se = stats.block_mean(stats.end_to_end_sq(x, closed))
+        length = fit.h * (x.shape[1] - 1)
+        r2 = (float(r2_mean), float(r2_se), stats.kratky_porod_R2(length, fit.lp) if fit.lp > 0 else math.nan)
+    span = f"t ≥ {t_eq:g}: {len(times)} frame(s), t = {times[0]:g} .. {times[-1]:g}"
+    kind = "closed" if closed else "open"
+    return [
+        plot_tangent_correlation(k, c, se, fit, out / "tangent_correlation.png", dpi,
+                                 title=f"tangent correlation ({kind} rod, {x.shape[1]} nodes; {span})"
+                                       + ("\nring closure: C_k is only roughly exponential" if closed else ""),
+                                 r2=r2),
+        plot_twist_writhe_hist(hists, out / "twist_writhe_hist.png", dpi,
+                               title=f"diagnostics rows with t ≥ {t_eq:g}"),
+    ]
+
+
 # --------------------------------------------------------------------------- sweeps
 SWEEP_DEFAULT_COLUMNS = ("Wr", "Tw", "Lk", "energy")
 
@@ -326,16 +422,37 @@ def make_sweep_plots(out, columns=None, dpi: int = 120) -> list[Path]:
     return [plot_sweep(out, c, dpi=dpi) for c in (columns or SWEEP_DEFAULT_COLUMNS)]
 
 
+def _stats_plots(args) -> list[Path]:
+    """`--stats`: make_stats_plots with the errors worded for the command line."""
+    from .stats import NoFramesError
+
+    t_eq = 0.0 if args.t_eq is None else args.t_eq
+    try:
+        return make_stats_plots(args.out, t_eq, dpi=args.dpi)
+    except NoFramesError as exc:
+        raise UserError(f"--t-eq {t_eq:g}: no {exc.where} at t >= {t_eq:g} ({exc.span})") from None
+    except UserError as exc:
+        raise UserError(f"--stats: {exc}") from None
+
+
 def cmd_plot(args) -> int:
     if not 10 <= args.dpi <= 1200:
         raise UserError(f"--dpi {args.dpi}: expected 10..1200")
     columns = getattr(args, "column", None)
+    stats = getattr(args, "stats", False)
+    t_eq = getattr(args, "t_eq", None)
+    if t_eq is not None and not stats:
+        raise UserError(f"--t-eq {t_eq:g}: only with --stats")
+    if t_eq is not None and not math.isfinite(t_eq):
+        raise UserError(f"--t-eq {t_eq}: expected a finite time")
     if (Path(args.out) / "sweep.csv").is_file():          # a sweep folder: the sweep plot
+        if stats:
+            raise UserError(f"--stats: only for a run's output folder ({args.out} is a sweep folder)")
         paths = make_sweep_plots(args.out, columns, dpi=args.dpi)
     else:
         if columns:
             raise UserError(f"--column: only for a sweep folder ({args.out} has no sweep.csv)")
-        paths = make_plots(args.out, dpi=args.dpi)
+        paths = _stats_plots(args) if stats else make_plots(args.out, dpi=args.dpi)
     for p in paths:
         print(p)
     return 0
@@ -348,11 +465,19 @@ def register(subparsers) -> None:
                     "common absolute arclength grid, NaN beyond each frame's length) and omega_st.npz "
                     "(s, t, omega, length, nodes) inside OUT, and print their paths. On a sweep folder (one "
                     "holding sweep.csv): sweep_<column>.png, the column's final value against the varied key "
-                    "(one key) or a map (two keys).")
+                    "(one key) or a map (two keys). With --stats [--t-eq T]: instead, tangent_correlation.png and "
+                    "twist_writhe_hist.png, the equilibrium statistics of the frames and rows with t >= T.")
     p.add_argument("out", metavar="OUT", help="output folder of `taichirod run`, or a sweep folder of "
                                               "`taichirod sweep` (then: sweep_<column>.png)")
     p.add_argument("--dpi", type=int, default=120, help="PNG resolution (default 120)")
     p.add_argument("--column", action="append", default=None, metavar="COL",
                    help="sweep folder only: the sweep.csv column to draw against the varied key(s) (repeatable; "
                         "default Wr, Tw, Lk, energy: their final values; e.g. Wr_max for the extreme)")
+    p.add_argument("--stats", action="store_true",
+                   help="instead of the default plots, write the equilibrium statistics of a thermal run: "
+                        "tangent_correlation.png (C_k vs s = k h with the fitted exp(-s/Lp), Lp ± block error) "
+                        "and twist_writhe_hist.png (Tw, Wr histograms with mean and variance), from the frames "
+                        "and diagnostics rows with t >= --t-eq")
+    p.add_argument("--t-eq", type=float, default=None, metavar="T",
+                   help="with --stats: discard frames and diagnostics rows before t = T (equilibration; default 0)")
     p.set_defaults(func=cmd_plot)

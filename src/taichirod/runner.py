@@ -44,6 +44,7 @@ from .simulation import Simulation
 EDGE_ERROR_LIMIT = 1e-4      # relative edge-length error
 ENERGY_GROWTH_LIMIT = 1e-3   # relative rise of the total energy above its running minimum (no growth)
 GROWING_ENERGY_LIMIT = 100.0  # growing rod (growth.rate > 0 feeds energy in): rise over the previous frame
+THERMAL_ENERGY_CAP = 50.0     # thermal runs: energy above the start's + this·N·kT is a blow-up
 CONTACT_SHARE = 0.1          # contact energy above this share of the total: blame the contact
 GROWTH_STEP_LIMIT = 0.05     # growth r·dt per step above this: blame growth.rate
 
@@ -282,7 +283,10 @@ def likely_cause(scene: Scene, dt: float, diag: dict | None = None, contact: boo
         return (f"growth.rate = {rate:.3g} is likely too fast for the step (h grows by e^(r·dt) = "
                 f"e^{rate * dt:.3g} per step): lower growth.rate or run.dt")
     if getattr(scene.run, "integrator", "rk4") == "implicit":
-        if scene.run.dt == AUTO:
+        if _kT(scene) > 0.0:
+            dt_part = (f"run.dt = {dt:.3g} is likely too large for the thermal scheme's explicit part (the "
+                       f"curvature of a rough thermal chain, the Fixman force): lower run.dt")
+        elif scene.run.dt == AUTO:
             dt_part = (f'the adaptive step (run.dt = "auto", dt = {dt:.3g}, run.rtol = {scene.run.rtol:g}) could not '
                        f"follow the motion: lower run.rtol or set run.dt_max")
         else:
@@ -303,6 +307,11 @@ def likely_cause(scene: Scene, dt: float, diag: dict | None = None, contact: boo
             return f"the contact is likely too stiff for this step: lower {key} or run.dt ({dt_part})"
         return f"{dt_part}, or the contact is too stiff for it (lower {key})"
     return dt_part
+
+
+def _kT(scene: Scene) -> float:
+    th = getattr(scene, "thermal", None)
+    return float(getattr(th, "kT", 0.0) or 0.0) if th is not None else 0.0
 
 
 def _growing(scene: Scene) -> bool:
@@ -332,6 +341,14 @@ def check_health(diag: dict, snap: dict, e_ref: float, scene: Scene, dt: float,
         what = "non-finite state (NaN/inf)"
     elif diag["edge_error"] > EDGE_ERROR_LIMIT:
         what = f"edge-length error {diag['edge_error']:.2e} exceeds {EDGE_ERROR_LIMIT:g}"
+    elif _kT(scene) > 0.0:
+        # a heat bath: the energy fluctuates about ≈ 3N·kT/2; far above it is a blow-up
+        cap = abs(e_ref) + THERMAL_ENERGY_CAP * scene.rod.nodes * _kT(scene)
+        if diag["energy"] > cap:
+            what = (f"energy {diag['energy']:.6g} is above {cap:.6g} ({THERMAL_ENERGY_CAP:g}·N·kT over the start; "
+                    f"equipartition gives ≈ 3N·kT/2)")
+        else:
+            return None
     elif diag["energy"] > e_ref * (1.0 + energy_limit(scene)) + 1e-12 and not getattr(scene, "has_ends", False):
         # ([ends]: turned clamps and end loads work on the rod without bound; the state and
         # edge checks above and the integrator's own step failure still apply)

@@ -107,6 +107,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         **{f"{w}_turn_rate": Key("float", 0.0, f"turns per time unit of the {w} for the whole run (instead of "
                                  f"{w}_turns)") for w in ("start", "end")},
     },
+    "thermal": {
+        "kT": Key("float", 0.0, "thermal energy in the scene's energy unit (C = 1: the bending persistence length is "
+                  "Lp = A/kT = 1/(Γ·kT)); 0: no noise. Needs the implicit integrator with a fixed run.dt",
+                  _nonneg, ">= 0"),
+        "seed": Key("int", 0, "seed of the noise: the same seed gives a bit-identical run (rod k of an ensemble "
+                    "draws stream k)", lambda v: 0 <= v < 2 ** 52, "in [0, 2⁵²)"),
+        "fixman": Key("bool", True, "add the Fixman potential (kT/2)·ln det G, so that the rigid edges sample a "
+                      "stiff filament's Boltzmann distribution in its bending angles (false: the rigid-rod "
+                      "ensemble, with the extra metric factor √det G)"),
+    },
     "contact": {
         "enabled": Key("bool", False, "self-contact r⁻¹⁰ repulsion through a spatial hash"),
         "radius": Key("float_or_auto", AUTO, "filament radius a; 'auto' = 2.5 edge lengths (the paper: 2–3)",
@@ -232,6 +242,7 @@ class Scene:
     drag: Section
     load: Section
     ends: Section
+    thermal: Section
     contact: Section
     growth: Section
     physical: Section
@@ -434,6 +445,7 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
         units=units,
     )
     _check_ends(scene, resolved, bad)
+    _check_thermal(scene, bad)
     if scene.overdamped and run["integrator"] == "rk4":
         bad("run.integrator", "expected \"implicit\" for model.dynamics = \"overdamped\" (explicit overdamped "
                               "bending needs dt ∝ h⁴)")
@@ -497,6 +509,31 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
     if scene.rod.nodes - held < 2:
         bad("rod.nodes", f"expected at least {held + 2} nodes with ends.start = \"{ends['start']}\" and "
                          f"ends.end = \"{ends['end']}\", got {scene.rod.nodes}")
+
+
+def _check_thermal(scene: Scene, bad) -> None:
+    """The rules of [thermal]: the implicit integrator's thermal scheme with a
+    fixed step; no growth; no clamped ends; isotropic drag for the overdamped
+    model (its anisotropic mobility depends on the tangent and would need a
+    divergence drift that is not implemented)."""
+    if scene.thermal.kT == 0.0:
+        return
+    if scene.run.integrator != "implicit":
+        bad("thermal.kT", "expected run.integrator = \"implicit\" for a thermal run (the RK4 path is the paper's "
+                          "noiseless reference)")
+    if scene.run.dt == AUTO:
+        bad("run.dt", "expected a fixed step for a thermal run (thermal.kT > 0): an error-controlled step would "
+                      "reject noise and bias the sampling; e.g. run.dt = 0.001")
+    if scene.growth.rate != 0.0:
+        bad("thermal.kT", "expected growth.rate = 0 for a thermal run")
+    for w in ("start", "end"):
+        if getattr(scene.ends, w) == "clamped":
+            bad(f"ends.{w}", "expected 'free' or 'pinned' for a thermal run (clamped ends are not yet supported "
+                             "with noise)")
+    if scene.overdamped and scene.drag.tangential_ratio != 1.0:
+        bad("drag.tangential_ratio", "expected 1 for an overdamped thermal run (the tangent-dependent mobility "
+                                     "needs a divergence drift that is not implemented; the inertial model "
+                                     "supports anisotropic noise)")
 
 
 def turned(scene: Scene, which: str) -> bool:

@@ -91,6 +91,9 @@ def rod_parameters(scene: Scene) -> np.ndarray:
             p[L.P_WEND0 + k] = scene.material.omega0 + getattr(scene.ends, f"{w}_moment")    # C = 1
             p[L.P_DRATE0 + k], p[L.P_DSTOP0 + k] = drive(scene, w) if spun else (0.0, math.inf)
             p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3] = getattr(scene.ends, f"{w}_force")
+    p[L.P_KT] = scene.thermal.kT
+    p[L.P_SEED] = scene.thermal.seed
+    p[L.P_FIXMAN] = float(scene.thermal.fixman)
     if scene.run.integrator == "implicit":
         p[L.P_DT] = resolve_dt(scene)
         p[L.P_DT_MAX] = implicit_dt_max(scene) if adaptive(scene) else p[L.P_DT]
@@ -106,7 +109,7 @@ def rod_parameters(scene: Scene) -> np.ndarray:
         # the energy of a damped, unforced rod without contact never rises: a rise is the
         # explicit part going unstable, and the attempt is rejected
         # (a turning clamp works on the rod: no check then)
-        p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0
+        p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0 and scene.thermal.kT == 0.0
                               and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0
                               and p[L.P_DRATE0] == 0.0 and p[L.P_DRATE1] == 0.0)
         # a rise beyond this (relative) rejects: round-off for the inertial model; the overdamped
@@ -135,6 +138,8 @@ def batch_features(scenes) -> int:
         f |= L.F_OVERDAMPED
     if any(sc.has_ends for sc in scenes):
         f |= L.F_ENDS
+    if any(sc.thermal.kT > 0.0 for sc in scenes):
+        f |= L.F_THERMAL
     return f
 
 
@@ -143,6 +148,9 @@ def _check_batch(scenes) -> None:
 
     if not scenes:
         raise UserError("an ensemble needs at least one scene")
+    if len({sc.thermal.kT > 0.0 for sc in scenes}) > 1:
+        raise UserError("thermal.kT: expected > 0 for every rod of an ensemble or for none (thermal rods take "
+                        "their own scheme)")
     for key in BATCH_SHARED:
         sec, k = key.split(".")
         vals = {getattr(getattr(sc, sec), k) for sc in scenes}
@@ -177,6 +185,7 @@ class Simulation:
         self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
         self._par_cache = None
         par = np.stack([rod_parameters(sc) for sc in self.scenes])
+        par[:, L.P_STREAM] = np.arange(self.B)      # every rod of a batch draws its own noise stream
         if self.implicit and not any(adaptive(sc) for sc in self.scenes):
             par[:, L.P_DT] = par[:, L.P_DT_MAX] = par[:, L.P_DT_USE] = self._dt   # fixed: the rods' smallest step
         self._set_par(par)
@@ -337,7 +346,7 @@ class Simulation:
         if self._parallel():
             for _ in range(max_attempts):
                 IM.begin_parallel(*args, t_target, self.closed, self.feats)
-                for s in range(2):
+                for s in range(1 if self.feats & L.F_THERMAL else 2):
                     IM.stage_parallel(*args, self.cells, s, self.closed, self.feats)
                 if IM.finish_parallel(*args, t_target, self.closed, self.feats) == 0:
                     break

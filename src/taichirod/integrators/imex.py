@@ -72,6 +72,7 @@ import taichi as ti
 
 from .. import banded as BD
 from .. import layout as L
+from .. import thermal as TH
 from ..elastic import reference_twist_change
 from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, node_mass, solve_lean
 from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges_lean, evaluate_stage_lean
@@ -89,6 +90,15 @@ SAFETY_OD = 0.4
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
 CEIL_DROP = 0.7
 CEIL_RELAX = 1.003
+
+
+@ti.func
+def _tau(par: ti.template(), b, feats: ti.template()):
+    """τ of the implicit stage: γ·dt (ARS(2,2,2)); dt/2 for the thermal one-stage scheme."""
+    c = GAMMA
+    if ti.static(feats & L.F_THERMAL):
+        c = 0.5
+    return c * par[b, L.P_DT_TRY]
 
 
 @ti.func
@@ -180,7 +190,7 @@ def _twist_coeffs(par: ti.template(), b, tau, h, feats: ti.template()):
 def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
     """Factor both implicit matrices of every rod whose (τ, h) changed."""
     for b, i in ti.ndrange((b0, b1), n):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             a, beta = _motion_coeffs(par, b, tau, h, feats)
@@ -199,7 +209,7 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
                 if is_held(par, b, i, n) or (i + 2 < n and is_held(par, b, i + 2, n)):
                     ws[b, i, L.S_BC] = 0.0
     for b in range(b0, b1):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_XD, L.S_XL1, L.S_XL2)
@@ -210,7 +220,7 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
                 par[b, L.P_XC + 2] = beta
                 BD.prepare_cyclic(ws, b, n, L.S_XD, L.S_XL1, L.S_XL2, L.S_XZ)
     for b, i in ti.ndrange((b0, b1), n):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             c, _ = _twist_coeffs(par, b, tau, h, feats)
@@ -234,7 +244,7 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
             ws[b, i, L.S_BB] = off
             ws[b, i, L.S_BC] = 0.0
     for b in range(b0, b1):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_WD, L.S_WL1, L.S_WL2)
@@ -256,7 +266,7 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
     (ζ⊥M + τ(A/h³)DᵀD)u = −(A/h³)DᵀDx* (V_VS holds u)."""
     factor_systems(ws, par, b0, b1, n, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         mu = node_mass(par[b, L.P_H], i, n, closed)
         if ti.static(feats & L.F_OVERDAMPED):
             wv[b, i, L.V_B] = -mu * wv[b, i, L.V_KX2]
@@ -269,7 +279,7 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
         if ti.static(closed):
             BD.correct_cyclic(ws, par, wv, L.V_B, b, n, L.S_XZ, L.P_XC)
     for b, i in ti.ndrange((b0, b1), n):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         wv[b, i, L.V_VS] = wv[b, i, L.V_B]
         wv[b, i, L.V_XS] += tau * wv[b, i, L.V_B]
 
@@ -311,7 +321,7 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
     Uses the factors of `factor_systems` (called by `solve_motion`).
     Overdamped: ω only (m = 0 is stored)."""
     for b, i in ti.ndrange((b0, b1), n):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         c, c1 = _twist_coeffs(par, b, tau, h, feats)
         rhs = ws[b, i, L.S_WS]
@@ -334,7 +344,7 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
             BD.correct_cyclic(ws, par, ws, L.S_BR, b, n, L.S_WZ, L.P_WC)
     ne = n if ti.static(closed) else n - 1
     for b, i in ti.ndrange((b0, b1), n):
-        tau = GAMMA * par[b, L.P_DT_TRY]
+        tau = _tau(par, b, feats)
         m = 0.0
         if ti.static(not (feats & L.F_OVERDAMPED)):
             if ti.static(closed) or i < ne:
@@ -557,6 +567,8 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     """Start an ARS(2,2,2) attempt: choose its step, load yₙ into the stage slots."""
     n = x.shape[1]
     begin_attempt(x, v, omega, spin, par, b0, b1, t_target, closed, feats)
+    if ti.static(feats & L.F_THERMAL):
+        TH.draw_noise(wv, ws, par, b0, b1, n, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         wv[b, i, L.V_XS] = x[b, i]
         wv[b, i, L.V_VS] = v[b, i]
@@ -577,7 +589,61 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
       s = 1:  Y* = yₙ + dt[δE(yₙ) + (1−δ)E(Y2) + (1−γ)I(Y2)]        → Y3 = yₙ₊₁.
     E_x = 0 (ẋ = v is implicit) and E_m = 0 (the twist waves are); the
     geometric twist is not a rate here but the exact change of each implicit
-    stage (`geometric_twist`), so the explicit twist rate left is the dilution −rω."""
+    stage (`geometric_twist`), so the explicit twist rate left is the dilution −rω.
+    Thermal runs (F_THERMAL) take the one-stage scheme of `thermal_stage` instead."""
+    if ti.static(feats & L.F_THERMAL):
+        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, closed, feats)
+    else:
+        ars_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats)
+
+
+@ti.func
+def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+                  ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, closed: ti.template(),
+                  feats: ti.template()):
+    """The thermal step (F_THERMAL): explicit Euler for E (with the step's noise
+    and the Fixman force in it), the trapezoidal rule for the linear implicit
+    part I, one evaluation per step:
+        yₙ₊₁ = yₙ + dt E(yₙ) + (dt/2)[I(yₙ) + I(yₙ₊₁)],
+    i.e. Y = Y* + τI(Y) with τ = dt/2, Y* = yₙ + dt E(yₙ) + (dt/2) I(yₙ). The
+    trapezoidal rule gives a linear SDE's exact stationary covariance at any
+    step (the discrete Lyapunov equation of the Cayley transform is the
+    continuous one), so the stiff bending and twist modes are sampled at kT/2
+    each however large dt·λ is; an L-stable stage would under-sample them by
+    ~2/(λdt). Weak order 1 in the explicit part."""
+    n = x.shape[1]
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats)
+    linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
+    for b, i in ti.ndrange((b0, b1), n):         # I_ω(yₙ) (and the random twist), before S_WS, S_MS change
+        if ti.static(feats & L.F_OVERDAMPED):
+            ws[b, i, L.S_BR] = _twist_diffusion(ws, par, b, i, n, closed, feats)
+            ws[b, i, L.S_E1W] = TH.dminus_noise(ws, par, b, i, n, closed)
+        else:
+            ws[b, i, L.S_BR] = _dminus_spin(ws, par, b, i, n, par[b, L.P_H], L.S_MS, closed, feats)
+            ws[b, i, L.S_E1W] = 0.0
+    for b, i in ti.ndrange((b0, b1), n):
+        dt = par[b, L.P_DT_TRY]
+        ew = _dilution(par, b, i, n, ws[b, i, L.S_WS], closed) + ws[b, i, L.S_E1W]
+        if ti.static(feats & L.F_OVERDAMPED):
+            izeta = 1.0 / par[b, L.P_ETA1]
+            e = wv[b, i, L.V_KX] + izeta * wv[b, i, L.V_KX2]
+            wv[b, i, L.V_XS] = x[b, i] + dt * e - 0.5 * dt * izeta * wv[b, i, L.V_KX2]
+            ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
+        else:
+            vs = wv[b, i, L.V_VS]
+            e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * vs + wv[b, i, L.V_KX2]
+            wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * vs
+            wv[b, i, L.V_VS] = v[b, i] + dt * e - 0.5 * dt * (wv[b, i, L.V_KX2] + par[b, L.P_ETA1] * vs)
+            ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
+            ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_KM]
+    implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats)
+
+
+@ti.func
+def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+              ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
+              closed: ti.template(), feats: ti.template()):
+    """`attempt_stage` of ARS(2,2,2)."""
     n = x.shape[1]
     for b, i in ti.ndrange((b0, b1), n):
         if s == 1:
@@ -672,7 +738,18 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
     err = max over (positions, twist) of RMS(error) / (rtol·RMS(change) + ATOL·scale),
     scale = L for positions and max|ω| + 2π/L for twist. For a mode changing at
     rate λ the ratio is about λ·dt/5, whatever its amplitude, so rtol bounds
-    how far the fastest active motion may move within one step."""
+    how far the fastest active motion may move within one step.
+    Thermal runs have fixed steps: no estimate (err = 0)."""
+    if ti.static(feats & L.F_THERMAL):
+        for b in range(b0, b1):
+            par[b, L.P_ERR] = 0.0
+    else:
+        _error_estimate(x, omega, ws, wv, par, b0, b1, n, closed, feats)
+
+
+@ti.func
+def _error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv: ti.template(), par: ti.template(),
+                    b0, b1, n, closed: ti.template(), feats: ti.template()):
     if ti.static(feats & L.F_OVERDAMPED):
         # the raw estimate holds I3 − I2 of the stiff ∂⁴, which amplifies grid-scale noise of the
         # positions by A/(ζh⁴); filter it through the stage matrix (Shampine's (I − τJ)⁻¹ filter):
@@ -821,7 +898,10 @@ def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.
     k = 0
     while par[b, L.P_T] < t_target and k < max_attempts and par[b, L.P_FAIL] == 0.0:
         attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed, feats)
-        for s in range(2):
+        nst = 2
+        if ti.static(feats & L.F_THERMAL):
+            nst = 1
+        for s in range(nst):
             attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats)
         error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed, feats)
         finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, feats)

@@ -24,6 +24,7 @@ import taichi as ti
 
 from .. import contact as C
 from .. import layout as L
+from .. import thermal as TH
 from ..elastic import geometric_twist_rate, vertex_gradients
 from ..tridiagonal import (_inv_mass, constraint_force, factor_lean, inv_mass_held, mobility, node_mass, node_tangent,
                            solve_lean, solve_rod)
@@ -347,6 +348,8 @@ def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
     Overdamped: V_KX = ẋ from the forces at V_XS, S_WS (V_VS is unused)."""
     compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
     elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats)
+    if ti.static(feats & L.F_THERMAL):          # the step's random forces and the Fixman force
+        TH.thermal_forces(wv, ws, par, b0, b1, n, closed, feats)
     if ti.static(feats & L.F_CONTACT):
         C.contact_forces(wv, ws, par, cells, b0, b1, n, closed, True)
         for b, i in ti.ndrange((b0, b1), n):

@@ -1,0 +1,262 @@
+"""Thermal noise ([thermal], `layout.F_THERMAL`): the random forces and
+torques of the fluctuation–dissipation theorem, and the Fixman force that
+makes rigid edges sample the stiff filament's distribution (design notes,
+implicit.md §5).
+
+Noise (drawn once per step, constant over it; the partner of each drag):
+  node i, drag η1 μ_i (inertial: per unit mass·length; overdamped η1 = ζ⊥):
+      F_i = √(2 η1 μ_i kT / dt) z,  z ~ N(0, I₃);
+      resistive-force drag (inertial): [I − (1 − √r) n nᵀ] F_i, r = ζ∥/ζ⊥, n the node tangent,
+      so that ⟨F Fᵀ⟩ = 2kT·(drag tensor)/dt;
+  edge j, inertial: the spin m_j (kinetic energy h m²/2, damping η2) gets the rate
+      ξ_j = √(2 η2 kT / (h dt)) z;
+  edge j, overdamped (torque balance ζ_r h m = C h ω_s + torque):
+      m_j = ω_s/ζ_r + ξ_j with ξ_j = √(2 kT / (ζ_r h dt)) z.
+The random numbers are counter-based (splitmix64 of seed, rod stream, step
+count and node), so a run is bit-identical for a seed in any execution order,
+and the only random state is the step count in `par` (checkpointed).
+
+Fixman force. Rigid edges sample the configurations with the metric factor
+√det G against the product of uniform edge directions that a stiff filament
+(springs on the edge lengths, stiffness → ∞) samples, where G is the
+constraint Gram matrix weighted by the inverse node weights (Fixman 1974;
+Hinch 1994):
+    G_jj = w_j⁻¹ + w_{j+1}⁻¹,  G_{j,j+1} = −w_{j+1}⁻¹ c_{j+1},  c_v = t_{v−1}·t_v,
+the very matrix of the tension solve (inertial: the masses; overdamped,
+isotropic drag: the mobilities, the same up to a constant). The potential
+U_F = (kT/2) ln det G cancels it:
+    ∂U_F/∂c_v = −kT w_v⁻¹ (G⁻¹)_{v−1,v}  (the entry coupling the edges at vertex v),
+computed in O(N) from the forward and backward pivots of G,
+(T⁻¹)_{j,j+1} = −b_j / (d_j e_{j+1} − b_j²), and on a closed rod with the
+Woodbury correction of the two corner entries.
+"""
+
+import taichi as ti
+
+from . import layout as L
+from .tridiagonal import inv_mass_held, node_mass, node_tangent
+
+_TWO_M53 = 1.0 / 9007199254740992.0      # 2⁻⁵³
+
+
+@ti.func
+def _u64(hi, lo):
+    return (ti.cast(hi, ti.u64) << ti.u64(32)) | ti.cast(lo, ti.u64)
+
+
+@ti.func
+def _mix(z):
+    """splitmix64's finaliser (Steele, Lea & Flood 2014)."""
+    z = (z ^ (z >> ti.u64(30))) * _u64(ti.u64(0xBF58476D), ti.u64(0x1CE4E5B9))
+    z = (z ^ (z >> ti.u64(27))) * _u64(ti.u64(0x94D049BB), ti.u64(0x133111EB))
+    return z ^ (z >> ti.u64(31))
+
+
+@ti.func
+def _uniform(z):
+    """A uniform number in (0, 1] from 64 random bits."""
+    return (ti.cast(z >> ti.u64(11), ti.f64) + 1.0) * _TWO_M53
+
+
+@ti.func
+def normals4(seed, stream, counter, index):
+    """Four independent N(0, 1) numbers for (seed, stream, counter, index) (Box–Muller)."""
+    golden = _u64(ti.u64(0x9E3779B9), ti.u64(0x7F4A7C15))
+    key = _mix(ti.cast(seed, ti.u64) ^ _mix(ti.cast(stream, ti.u64) * golden
+                                             ^ _mix(ti.cast(counter, ti.u64) * golden + ti.cast(index, ti.u64))))
+    u0 = _uniform(_mix(key + golden))
+    u1 = _uniform(_mix(key + ti.u64(2) * golden))
+    u2 = _uniform(_mix(key + ti.u64(3) * golden))
+    u3 = _uniform(_mix(key + ti.u64(4) * golden))
+    r0 = ti.sqrt(-2.0 * ti.log(u0))
+    r1 = ti.sqrt(-2.0 * ti.log(u2))
+    a0 = 2.0 * ti.math.pi * u1
+    a1 = 2.0 * ti.math.pi * u3
+    return ti.Vector([r0 * ti.cos(a0), r0 * ti.sin(a0), r1 * ti.cos(a1), r1 * ti.sin(a1)])
+
+
+@ti.func
+def draw_noise(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+               feats: ti.template()):
+    """The step's random force (V_NZ) and spin rate (S_NZ) of every node and
+    edge, for the step P_DT_TRY; the counter is the rod's attempt count."""
+    ne = n if ti.static(closed) else n - 1
+    for b, i in ti.ndrange((b0, b1), n):
+        kt = par[b, L.P_KT]
+        dt = par[b, L.P_DT_TRY]
+        h = par[b, L.P_H]
+        z = normals4(ti.cast(par[b, L.P_SEED], ti.i64), ti.cast(par[b, L.P_STREAM], ti.i64),
+                     ti.cast(par[b, L.P_NACC] + par[b, L.P_NREJ], ti.i64), i)
+        sf = ti.sqrt(2.0 * par[b, L.P_ETA1] * node_mass(h, i, n, closed) * kt / dt)
+        wv[b, i, L.V_NZ] = sf * ti.Vector([z[0], z[1], z[2]])
+        sm = 0.0
+        if ti.static(closed) or i < ne:
+            if ti.static(feats & L.F_OVERDAMPED):
+                sm = ti.sqrt(2.0 * kt / (par[b, L.P_ZROT] * h * dt))
+            else:
+                sm = ti.sqrt(2.0 * par[b, L.P_ETA2] * kt / (h * dt))
+        ws[b, i, L.S_NZ] = sm * z[3]
+
+
+@ti.func
+def _c(wv: ti.template(), b, v, n, closed: ti.template()):
+    """c_v = t_{v−1}·t_v at vertex v."""
+    vm = v - 1
+    if ti.static(closed):
+        if vm < 0:
+            vm += n
+    return wv[b, vm, L.V_T].dot(wv[b, v, L.V_T])
+
+
+@ti.func
+def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
+                    feats: ti.template()):
+    """S_FW[v] = ∂U_F/∂c_v for rod b (serial, O(N))."""
+    ne = n if ti.static(closed) else n - 1
+    kt = par[b, L.P_KT]
+    # G without a closed rod's corners: diagonal a_j = iw_j + iw_{j+1}, b_j = G_{j,j+1} = −iw_{j+1} c_{j+1}
+    for j in range(ne):
+        jp = j + 1
+        if ti.static(closed):
+            if jp == n:
+                jp = 0
+        a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
+        d = a
+        if j > 0:
+            bm = -inv_mass_held(par, b, j, n, closed, feats) * _c(wv, b, j, n, closed)
+            d = a - bm * bm / ws[b, j - 1, L.S_FA]
+        ws[b, j, L.S_FA] = d
+    for k in range(ne):
+        j = ne - 1 - k
+        jp = j + 1
+        if ti.static(closed):
+            if jp == n:
+                jp = 0
+        a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
+        e = a
+        if j < ne - 1:
+            bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
+            e = a - bj * bj / ws[b, j + 1, L.S_FB]
+        ws[b, j, L.S_FB] = e
+    for v in range(n):
+        ws[b, v, L.S_FW] = 0.0
+    for j in range(ne - 1):     # (T⁻¹)_{j,j+1}, the edges at vertex j+1
+        bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
+        ginv = -bj / (ws[b, j, L.S_FA] * ws[b, j + 1, L.S_FB] - bj * bj)
+        ws[b, j + 1, L.S_FW] = ginv
+    if ti.static(closed):
+        # Woodbury: G = T + U C Uᵀ, U = [e_0, e_m], C = β[[0,1],[1,0]], β = G_{m,0} = −iw_0 c_0;
+        # G⁻¹ = T⁻¹ − W C S⁻¹ Wᵀ with W = [p, q] = T⁻¹U and S = I + UᵀW C
+        m = ne - 1
+        beta = -inv_mass_held(par, b, 0, n, closed, feats) * _c(wv, b, 0, n, closed)
+        for rhs in ti.static(range(2)):
+            slot = L.S_FP if rhs == 0 else L.S_FQ
+            # forward (pivots d_j in S_FA), then back substitution
+            for j in range(ne):
+                r = 0.0
+                if (rhs == 0 and j == 0) or (rhs == 1 and j == m):
+                    r = 1.0
+                if j > 0:
+                    bm = -inv_mass_held(par, b, j, n, closed, feats) * _c(wv, b, j, n, closed)
+                    r -= bm / ws[b, j - 1, L.S_FA] * ws[b, j - 1, slot]
+                ws[b, j, slot] = r
+            ws[b, m, slot] = ws[b, m, slot] / ws[b, m, L.S_FA]
+            for k in range(1, ne):
+                j = m - k
+                bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
+                ws[b, j, slot] = (ws[b, j, slot] - bj * ws[b, j + 1, slot]) / ws[b, j, L.S_FA]
+        p0 = ws[b, 0, L.S_FP]
+        pm = ws[b, m, L.S_FP]
+        q0 = ws[b, 0, L.S_FQ]
+        qm = ws[b, m, L.S_FQ]
+        s00 = 1.0 + beta * q0
+        s01 = beta * p0
+        s10 = beta * qm
+        s11 = 1.0 + beta * pm
+        det = s00 * s11 - s01 * s10
+        # K = C S⁻¹
+        i00 = s11 / det
+        i01 = -s01 / det
+        i10 = -s10 / det
+        i11 = s00 / det
+        k00 = beta * i10
+        k01 = beta * i11
+        k10 = beta * i00
+        k11 = beta * i01
+        for j in range(ne):
+            jp = j + 1
+            tinv = 0.0
+            if jp == n:
+                jp = 0
+                tinv = pm          # (T⁻¹)_{m,0}
+            else:
+                tinv = ws[b, jp, L.S_FW]
+            pa = ws[b, j, L.S_FP]
+            qa = ws[b, j, L.S_FQ]
+            pb = ws[b, jp, L.S_FP]
+            qb = ws[b, jp, L.S_FQ]
+            corr = pa * (k00 * pb + k01 * qb) + qa * (k10 * pb + k11 * qb)
+            ws[b, jp, L.S_FA] = tinv - corr      # pivots no longer needed: (G⁻¹) at vertex jp
+        for v in range(n):
+            ws[b, v, L.S_FW] = ws[b, v, L.S_FA]
+    for v in range(n):
+        ws[b, v, L.S_FW] = -kt * inv_mass_held(par, b, v, n, closed, feats) * ws[b, v, L.S_FW] * par[b, L.P_FIXMAN]
+
+
+@ti.func
+def thermal_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                   feats: ti.template()):
+    """V_Q += the step's random force and the Fixman force −∇U_F (at the stage
+    tangents V_T, lengths S_L, 1/h in P_IH)."""
+    ne = n if ti.static(closed) else n - 1
+    for b in range(b0, b1):
+        _fixman_weights(wv, ws, par, b, n, closed, feats)
+    for b, j in ti.ndrange((b0, b1), ne):
+        # ∂U_F/∂e_j = Σ over the vertices v = j, j+1 of edge j: W_v ∂c_v/∂e_j, ∂(t·t′)/∂e = (t′ − (t·t′)t)/l
+        t = wv[b, j, L.V_T]
+        g = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(closed) or j > 0:
+            jm = j - 1
+            if ti.static(closed):
+                if jm < 0:
+                    jm += n
+            tm = wv[b, jm, L.V_T]
+            g += ws[b, j, L.S_FW] * (tm - tm.dot(t) * t)
+        if ti.static(closed) or j < ne - 1:
+            jp = j + 1
+            if ti.static(closed):
+                if jp == n:
+                    jp = 0
+            tp = wv[b, jp, L.V_T]
+            g += ws[b, jp, L.S_FW] * (tp - tp.dot(t) * t)
+        wv[b, j, L.V_FXE] = g / ws[b, j, L.S_L]
+    for b, i in ti.ndrange((b0, b1), n):
+        f = wv[b, i, L.V_NZ]
+        if ti.static(feats & L.F_ANISO):
+            if ti.static(not (feats & L.F_OVERDAMPED)):
+                nt = node_tangent(wv, b, i, n, closed)
+                f -= (1.0 - ti.sqrt(par[b, L.P_TRATIO])) * nt.dot(f) * nt
+        # −∂U_F/∂x_i = ∂U_F/∂e_i − ∂U_F/∂e_{i−1}
+        if ti.static(closed) or i < ne:
+            f += wv[b, i, L.V_FXE]
+        if ti.static(closed) or i > 0:
+            im = i - 1
+            if ti.static(closed):
+                if im < 0:
+                    im += n
+            f -= wv[b, im, L.V_FXE]
+        wv[b, i, L.V_Q] += f
+
+
+@ti.func
+def dminus_noise(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
+    """(ξ_i − ξ_{i−1})/h at vertex i: the twist rate of the overdamped random
+    spin (0 at an open rod's end vertices, where ω is held)."""
+    r = 0.0
+    if ti.static(closed) or (i > 0 and i < n - 1):
+        im = i - 1
+        if ti.static(closed):
+            if im < 0:
+                im += n
+        r = (ws[b, i, L.S_NZ] - ws[b, im, L.S_NZ]) / par[b, L.P_H]
+    return r

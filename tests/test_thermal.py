@@ -1,0 +1,223 @@
+"""Thermal noise ([thermal]): reproducibility (seeds, streams, resume), the
+laws that noise must not break (Lk, edges), and equilibrium statistics with
+tolerances set by the estimated sampling error (block averages; seeds fixed).
+
+The precise statistics (2 % and 3 % of the issue) take minutes and are in the
+slow set (`-m slow`)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import taichirod as tr
+from taichirod import stats
+from taichirod.errors import SceneError, UserError
+
+
+def _scene(nodes=32, length=10.0, kT=0.01, dt=5e-4, model="inertial", eta=2.0, topology="open", **sections):
+    d = {"rod": {"topology": topology, "nodes": nodes, "length": length, "perturbation": 0.0},
+         "model": {"dynamics": model}, "drag": {"eta1": eta, "eta2": eta},
+         "thermal": {"kT": kT, "seed": 7},
+         "run": {"dt": dt, "t_end": 1e6, "output_interval": 1.0}}
+    for k, v in sections.items():
+        d.setdefault(k, {}).update(v)
+    return tr.scene_from_dict(d)
+
+
+def _arrays(sim):
+    return [a.to_numpy() for a in (sim.x, sim.v, sim.omega, sim.spin)]
+
+
+def _sample(ens, t_eq, t_end, every):
+    """Snapshots of every rod at t_eq, t_eq + every, …"""
+    out = []
+    t = 0.0
+    ens.advance_to(t_eq)
+    t = t_eq
+    while t < t_end - 1e-12:
+        t += every
+        ens.advance_to(t)
+        out.extend(ens.snapshots())
+    return out
+
+
+def _mass(n, h):
+    mu = np.full(n, h)
+    mu[0] = mu[-1] = 0.5 * h
+    return mu
+
+
+def test_same_seed_same_run_and_every_rod_its_own_stream():
+    sc = _scene(nodes=12, length=1.0, kT=0.05, dt=1e-3)
+    a, b = tr.Simulation(sc), tr.Simulation(sc)
+    a.advance_to(0.2)
+    b.advance_to(0.2)
+    for u, w in zip(_arrays(a), _arrays(b)):
+        assert np.array_equal(u, w)
+    other = tr.Simulation(_scene(nodes=12, length=1.0, kT=0.05, dt=1e-3, thermal={"seed": 8}))
+    other.advance_to(0.2)
+    assert not np.array_equal(_arrays(other)[0], _arrays(a)[0])
+    ens = tr.Ensemble([sc, sc])
+    ens.advance_to(0.2)
+    x = ens.x.to_numpy()
+    assert np.array_equal(x[0], _arrays(a)[0][0])          # rod 0 of a batch is the single run's stream
+    assert np.abs(x[1] - x[0]).max() > 1e-6                 # rod 1 draws its own
+
+
+def test_resume_is_bit_identical():
+    sc = _scene(nodes=12, length=1.0, kT=0.05, dt=1e-3, model="overdamped")
+    whole = tr.Simulation(sc)
+    whole.advance_to(0.1)           # checkpoints are written at output times, where every run lands
+    whole.advance_to(0.3)
+    first = tr.Simulation(sc)
+    first.advance_to(0.1)
+    state = first.state_dict()
+    second = tr.Simulation(sc)
+    second.load_state_dict(state)
+    second.advance_to(0.3)
+    for u, w in zip(_arrays(whole), _arrays(second)):
+        assert np.array_equal(u, w)
+
+
+@pytest.mark.parametrize("model", ["inertial", "overdamped"])
+def test_noisy_ring_keeps_lk_and_edges(model):
+    """A twisted ring with contact at kT = 0.05 (Lp = 20 = 3.2 L): Tw and Wr
+    fluctuate, Tw + Wr does not (to round-off), edges stay exact."""
+    sc = _scene(nodes=48, length=2 * math.pi, kT=0.05, dt=2e-4 if model == "inertial" else 5e-5, model=model,
+                topology="closed", twist={"total": 1.2}, contact={"enabled": True})
+    sim = tr.Simulation(sc)
+    lk, tw = [], []
+    for k in range(1, 11):
+        sim.advance_to(0.05 * k)
+        d = sim.diagnostics()
+        lk.append(d["Lk"])
+        tw.append(d["Tw"])
+        x = sim.snapshot()["x"]
+        e = np.linalg.norm(np.roll(x, -1, 0) - x, axis=1)
+        assert np.abs(e - sc.h).max() < 1e-12
+    assert np.std(tw) > 1e-3                          # the noise moves the twist…
+    assert np.abs(np.asarray(lk) - 1.2).max() < 1e-10  # …and Lk stays put
+
+
+def test_equipartition_inertial():
+    """⟨kinetic⟩ = (3N − (N − 1))·kT/2 (the edges are the constraints),
+    ⟨spin⟩ = (N − 1)·kT/2, ⟨twist⟩ = (N − 2)·kT/2 (ω held at the free ends):
+    within 4 standard errors (≈ 3–6 %) at dt·ω_max ≈ 0.02 (2 % in the slow set)."""
+    n, kT = 32, 0.01
+    sc = _scene(nodes=n, kT=kT)
+    ens = tr.Ensemble([sc] * 4)
+    snaps = _sample(ens, 2.0, 60.0, 0.1)
+    h = sc.h
+    mu = _mass(n, h)
+    ke = np.array([0.5 * np.sum(mu * np.sum(s["v"] ** 2, 1)) for s in snaps])
+    sp = np.array([0.5 * h * np.sum(s["spin"][:n - 1] ** 2) for s in snaps])
+    tw = np.array([0.5 * h * np.sum(s["omega"][1:-1] ** 2) for s in snaps])
+    for series, dof in ((ke, 2 * n + 1), (sp, n - 1), (tw, n - 2)):
+        m, se = stats.block_mean(series)
+        want = dof * kT / 2
+        assert abs(m - want) < 4 * se + 0.005 * want, (m, se, want)
+        assert se < 0.02 * want           # the test resolves an error of 8 %
+
+
+def test_bending_angles_sample_the_stiff_chain():
+    """1 − ⟨cos φ⟩ of the joints against the exact discrete value of the stiff
+    ensemble (independent joints with weight exp(−(2A/(h kT)) tan²(φ/2)) sin φ),
+    with the Fixman force; N = 32, L = 10, Lp = 100."""
+    n, kT = 32, 0.01
+    sc = _scene(nodes=n, kT=kT)
+    ens = tr.Ensemble([sc] * 4)
+    snaps = _sample(ens, 5.0, 40.0, 0.1)
+    cos = []
+    for s in snaps:
+        e = np.diff(s["x"], axis=0)
+        t = e / np.linalg.norm(e, axis=1)[:, None]
+        cos.append(np.mean(np.sum(t[:-1] * t[1:], 1)))
+    m, se = stats.block_mean(np.asarray(cos))
+    exact = 1.0 - stats.discrete_joint_cos(1.0 / kT, sc.h)
+    assert abs((1.0 - m) - exact) < 4 * se + 0.01 * exact, (1.0 - m, se, exact)
+
+
+def test_thermal_input_errors():
+    with pytest.raises(SceneError, match="run.dt"):
+        _scene(run={"dt": "auto"})
+    with pytest.raises(SceneError, match="thermal.kT"):
+        _scene(run={"integrator": "rk4", "dt": 1e-4})
+    with pytest.raises(SceneError, match="ends.start"):
+        _scene(ends={"start": "clamped"})
+    with pytest.raises(SceneError, match="drag.tangential_ratio"):
+        _scene(model="overdamped", drag={"tangential_ratio": 0.5})
+    with pytest.raises(SceneError, match="thermal.kT"):
+        _scene(kT=-1.0)
+    with pytest.raises(UserError, match="thermal.kT"):
+        tr.Ensemble([_scene(), _scene(kT=0.0)])
+
+
+# -- the precise statistics (slow set) ---------------------------------------------
+
+
+def _joint_cos(snaps):
+    out = []
+    for s in snaps:
+        e = np.diff(s["x"], axis=0)
+        t = e / np.linalg.norm(e, axis=1)[:, None]
+        out.append(np.mean(np.sum(t[:-1] * t[1:], 1)))
+    return np.asarray(out)
+
+
+@pytest.mark.slow
+def test_equipartition_to_two_percent():
+    """The same laws as `test_equipartition_inertial` with 8 rods over 200
+    time units: kinetic, spin and twist energies within 2 %."""
+    n, kT = 32, 0.01
+    sc = _scene(nodes=n, kT=kT)
+    ens = tr.Ensemble([sc] * 8)
+    snaps = _sample(ens, 2.0, 200.0, 0.1)
+    h = sc.h
+    mu = _mass(n, h)
+    ke = np.array([0.5 * np.sum(mu * np.sum(s["v"] ** 2, 1)) for s in snaps])
+    sp = np.array([0.5 * h * np.sum(s["spin"][:n - 1] ** 2) for s in snaps])
+    tw = np.array([0.5 * h * np.sum(s["omega"][1:-1] ** 2) for s in snaps])
+    for series, dof in ((ke, 2 * n + 1), (sp, n - 1), (tw, n - 2)):
+        m, se = stats.block_mean(series)
+        want = dof * kT / 2
+        assert abs(m / want - 1.0) < 0.02, (m, se, want)
+        assert se < 0.005 * want
+
+
+@pytest.mark.slow
+def test_fixman_force_on_a_rough_chain():
+    """h = Lp/3.1 (N = 32, L = 10 Lp): with the Fixman force the joints sample
+    the stiff chain's exact 1 − ⟨cos φ⟩ (within 2 %), and so does the per-joint
+    persistence length −h/ln⟨cos φ⟩; the rigid-rod ensemble (fixman = false)
+    bends more (√det G favours bent joints), by more than 3 %."""
+    kT = 1.0
+    res = {}
+    for fix in (True, False):
+        sc = _scene(nodes=32, kT=kT, dt=1.25e-4, thermal={"fixman": fix})
+        ens = tr.Ensemble([sc] * 8)
+        c = _joint_cos(_sample(ens, 2.0, 40.0, 0.1))
+        res[fix] = stats.block_mean(c)
+    h = sc.h
+    c_ex = stats.discrete_joint_cos(1.0 / kT, h)
+    m, se = res[True]
+    assert abs((1.0 - m) / (1.0 - c_ex) - 1.0) < 0.02, (1.0 - m, se, 1.0 - c_ex)
+    assert abs(math.log(c_ex) / math.log(m) - 1.0) < 0.02
+    m_off, se_off = res[False]
+    assert (1.0 - m_off) / (1.0 - c_ex) > 1.03, (1.0 - m_off, se_off, 1.0 - c_ex)
+
+
+@pytest.mark.slow
+def test_twist_variance_of_an_open_rod():
+    """Var(Tw) = (N − 2)·h·kT/(4π²C) (interior ω_i independent, variance kT/(Ch);
+    ω held at the free ends) within 3 %: L = 1, N = 16, critically damped twist
+    waves (η2 = 2π), 8 rods over 400 time units."""
+    n, kT = 16, 0.01
+    sc = _scene(nodes=n, length=1.0, kT=kT, dt=5e-4, drag={"eta1": 5.0, "eta2": 2 * math.pi})
+    ens = tr.Ensemble([sc] * 8)
+    snaps = _sample(ens, 2.0, 400.0, 0.05)
+    tw = np.array([sc.h * np.sum(s["omega"][1:-1]) / (2 * math.pi) for s in snaps])
+    m, se = stats.block_mean(tw ** 2)
+    want, _ = stats.twist_variance_open(n, sc.h, kT)
+    assert abs(m / want - 1.0) < 0.03, (m, se, want)
+    assert se < 0.01 * want
