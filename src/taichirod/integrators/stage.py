@@ -182,9 +182,16 @@ def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cel
 # The same right-hand side as `evaluate_stage`, arranged for speed: inverse
 # lengths and 1/h computed once and multiplied, no integer modulo for the
 # ring's neighbours, the tension matrix factored once per evaluation
-# (`factor_lean`) and the edge-gradient scatter fused into the node loop.
-# The implicit integrator projects every stage's velocity itself, so the
-# velocity projection here is skipped. RK4 keeps `evaluate_stage`, bit-for-bit.
+# (`factor_lean`), the edge-gradient scatter fused into the node loop and the
+# twist rates into the vertex loop. The implicit integrator projects every
+# stage's velocity itself, so the velocity projection here is skipped. RK4
+# keeps `evaluate_stage`, bit-for-bit.
+#
+# `serial` (compile time): the caller runs these loops nested in a serial loop
+# (the k-evaluation benchmark kernel, one rod at a time in the implicit
+# integrator). Then each (rod, node) loop is written as two nested loops: the
+# flattened `ndrange` form, needed for a parallel loop at a kernel's top
+# level, costs an integer division per node. Same arithmetic either way.
 
 
 @ti.func
@@ -200,159 +207,217 @@ def _nb(i, n, d, closed: ti.template()):
 
 
 @ti.func
+def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
+    e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
+    le = e.norm()
+    il = 1.0 / le
+    wv[b, j, L.V_E] = e
+    ws[b, j, L.S_L] = le
+    ws[b, j, L.S_IL] = il
+    wv[b, j, L.V_T] = e * il
+
+
+@ti.func
 def compute_edges_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
-                       feats: ti.template()):
+                       feats: ti.template(), serial: ti.template() = False):
     """e_j, l_j, 1/l_j, t_j; 1/h per rod; the constraint matrix factored."""
     ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange((b0, b1), ne):
-        e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
-        le = e.norm()
-        il = 1.0 / le
-        wv[b, j, L.V_E] = e
-        ws[b, j, L.S_L] = le
-        ws[b, j, L.S_IL] = il
-        wv[b, j, L.V_T] = e * il
+    if ti.static(serial):
+        for b in range(b0, b1):
+            for j in range(ne):
+                _edge_lean(wv, ws, b, j, n, closed)
+    else:
+        for b, j in ti.ndrange((b0, b1), ne):
+            _edge_lean(wv, ws, b, j, n, closed)
     for b in range(b0, b1):
         par[b, L.P_IH] = 1.0 / par[b, L.P_H]
         factor_lean(wv, ws, par, b, n, closed, feats)
 
 
 @ti.func
+def twist_rates_lean(ws: ti.template(), par: ti.template(), b, j, n, closed: ti.template(), feats: ti.template()):
+    """(ṁ_j, ω̇_j). Inertial: as `twist_rates`. Overdamped: torque balance
+    ζ_r m = ω_s (C = 1) and ω̇ = m_s + κB·Ṫ − rω, a diffusion equation (the
+    neighbour's m is formed here again, the same arithmetic). The geometric
+    rate κB·Ṫ is not formed here (0): the implicit integrator adds it exactly."""
+    ne = n if ti.static(closed) else n - 1
+    ih = par[b, L.P_IH]
+    km = 0.0
+    if ti.static(closed) or j < ne:
+        dw = (ws[b, _nb(j, n, 1, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih
+        if ti.static(feats & L.F_OVERDAMPED):
+            km = dw / par[b, L.P_ZROT]
+        else:
+            km = dw - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
+    kw = 0.0
+    if ti.static(closed) or (j > 0 and j < n - 1):
+        jm = _nb(j, n, -1, closed)
+        geo = 0.0
+        m = 0.0
+        mm = 0.0
+        if ti.static(feats & L.F_OVERDAMPED):
+            m = km                                                          # j < ne here
+            mm = (ws[b, j, L.S_WS] - ws[b, jm, L.S_WS]) * ih / par[b, L.P_ZROT]   # ṁ_{j−1}
+        else:
+            m = ws[b, j, L.S_MS]
+            mm = ws[b, jm, L.S_MS]
+        kw = (m - mm) * ih + geo - par[b, L.P_R] * ws[b, j, L.S_WS]
+    return km, kw
+
+
+@ti.func
+def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
+                 feats: ti.template()):
+    """Vertex i: the bending + twist-coupling gradients G0, G1 and the twist rates."""
+    g0 = ti.Vector([0.0, 0.0, 0.0])
+    g1 = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(closed) or (i > 0 and i < n - 1):
+        im = _nb(i, n, -1, closed)
+        ih = par[b, L.P_IH]
+        e0 = wv[b, im, L.V_E]
+        e1 = wv[b, i, L.V_E]
+        l0 = ws[b, im, L.S_L]
+        l1 = ws[b, i, L.S_L]
+        il0 = ws[b, im, L.S_IL]
+        il1 = ws[b, i, L.S_IL]
+        iden = 1.0 / (l0 * l1 + e0.dot(e1))
+        kb = 2.0 * iden * e0.cross(e1)
+        k2 = kb.dot(kb)
+        sc = par[b, L.P_GINV] * ih * iden
+        g0 = sc * (2.0 * e1.cross(kb) - k2 * ((l1 * il0) * e0 + e1))
+        g1 = sc * (2.0 * kb.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
+        half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
+        g0 += (half * il0) * kb
+        g1 += (half * il1) * kb
+    wv[b, i, L.V_G0] = g0
+    wv[b, i, L.V_G1] = g1
+    km, kw = twist_rates_lean(ws, par, b, i, n, closed, feats)
+    ws[b, i, L.S_KM] = km
+    ws[b, i, L.S_KW] = kw
+
+
+@ti.func
+def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
+    """Node i: the non-tension force q_i (edge gradients scattered, drag, loads)."""
+    ne = n if ti.static(closed) else n - 1
+    f = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(closed) or i < ne:          # edge i: G1 of vertex i, G0 of vertex i+1
+        f += wv[b, i, L.V_G1] + wv[b, _nb(i, n, 1, closed), L.V_G0]
+    if ti.static(closed) or i > 0:           # edge i−1
+        f -= wv[b, _nb(i, n, -1, closed), L.V_G1] + wv[b, i, L.V_G0]
+    mu = 1.0 / _inv_mass(par[b, L.P_IH], i, n, closed)
+    if ti.static(feats & L.F_OVERDAMPED):
+        if ti.static(feats & L.F_BODY):
+            f += mu * ti.Vector([par[b, L.P_FX], par[b, L.P_FY], par[b, L.P_FZ]])
+    else:
+        f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, L.V_VS], closed, feats)
+    if ti.static(feats & L.F_ENDS):          # applied end forces (free ends; [ends])
+        if i == 0:
+            f += ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
+        if i == n - 1:
+            f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
+    wv[b, i, L.V_Q] = f
+
+
+@ti.func
 def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
-                        feats: ti.template()):
+                        feats: ti.template(), serial: ti.template() = False):
     """`elastic_forces` with the inverse lengths and the fused scatter; no drag
     in the overdamped model (it is the mobility there). The geometric twist
-    rate is left at 0: the implicit integrator adds the geometric twist of each
-    stage exactly instead."""
+    rate is not formed (S_GEO is not written): the implicit integrator adds the
+    geometric twist of each stage exactly instead. The twist rates S_KM, S_KW
+    (`twist_rates_lean`) are formed in the vertex loop."""
+    if ti.static(serial):
+        for b in range(b0, b1):
+            for i in range(n):
+                _vertex_lean(wv, ws, par, b, i, n, closed, feats)
+        for b in range(b0, b1):
+            for i in range(n):
+                _node_force_lean(wv, par, b, i, n, closed, feats)
+    else:
+        for b, i in ti.ndrange((b0, b1), n):
+            _vertex_lean(wv, ws, par, b, i, n, closed, feats)
+        for b, i in ti.ndrange((b0, b1), n):
+            _node_force_lean(wv, par, b, i, n, closed, feats)
+
+
+@ti.func
+def _tension_rhs_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, j, n, closed: ti.template(),
+                      feats: ti.template()):
+    r = par[b, L.P_R]
+    jp = _nb(j, n, 1, closed)
+    t = wv[b, j, L.V_T]
+    dq = (mobility(wv, par, b, jp, n, wv[b, jp, L.V_Q], closed, feats)
+          - mobility(wv, par, b, j, n, wv[b, j, L.V_Q], closed, feats))
+    if ti.static(feats & L.F_OVERDAMPED):
+        ws[b, j, L.S_RHS] = r * par[b, L.P_H] - t.dot(dq)
+    else:
+        de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
+        dperp = de - de.dot(t) * t
+        g = r * r * par[b, L.P_H] - dperp.dot(dperp) * ws[b, j, L.S_IL]
+        ws[b, j, L.S_RHS] = g - t.dot(dq)
+
+
+@ti.func
+def _node_accel_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
+                     feats: ti.template()):
     ne = n if ti.static(closed) else n - 1
-    for b, i in ti.ndrange((b0, b1), n):
-        g0 = ti.Vector([0.0, 0.0, 0.0])
-        g1 = ti.Vector([0.0, 0.0, 0.0])
-        geo = 0.0
-        if ti.static(closed) or (i > 0 and i < n - 1):
-            im = _nb(i, n, -1, closed)
-            ih = par[b, L.P_IH]
-            e0 = wv[b, im, L.V_E]
-            e1 = wv[b, i, L.V_E]
-            l0 = ws[b, im, L.S_L]
-            l1 = ws[b, i, L.S_L]
-            il0 = ws[b, im, L.S_IL]
-            il1 = ws[b, i, L.S_IL]
-            iden = 1.0 / (l0 * l1 + e0.dot(e1))
-            kb = 2.0 * iden * e0.cross(e1)
-            k2 = kb.dot(kb)
-            sc = par[b, L.P_GINV] * ih * iden
-            g0 = sc * (2.0 * e1.cross(kb) - k2 * ((l1 * il0) * e0 + e1))
-            g1 = sc * (2.0 * kb.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
-            half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
-            g0 += (half * il0) * kb
-            g1 += (half * il1) * kb
-        wv[b, i, L.V_G0] = g0
-        wv[b, i, L.V_G1] = g1
-        ws[b, i, L.S_GEO] = geo
-    for b, i in ti.ndrange((b0, b1), n):
-        f = ti.Vector([0.0, 0.0, 0.0])
-        if ti.static(closed) or i < ne:          # edge i: G1 of vertex i, G0 of vertex i+1
-            f += wv[b, i, L.V_G1] + wv[b, _nb(i, n, 1, closed), L.V_G0]
-        if ti.static(closed) or i > 0:           # edge i−1
-            f -= wv[b, _nb(i, n, -1, closed), L.V_G1] + wv[b, i, L.V_G0]
-        mu = 1.0 / _inv_mass(par[b, L.P_IH], i, n, closed)
-        if ti.static(feats & L.F_OVERDAMPED):
-            if ti.static(feats & L.F_BODY):
-                f += mu * ti.Vector([par[b, L.P_FX], par[b, L.P_FY], par[b, L.P_FZ]])
-        else:
-            f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, L.V_VS], closed, feats)
-        if ti.static(feats & L.F_ENDS):          # applied end forces (free ends; [ends])
-            if i == 0:
-                f += ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
-            if i == n - 1:
-                f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
-        wv[b, i, L.V_Q] = f
+    ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
+    f = wv[b, i, L.V_Q]
+    if ti.static(closed) or i < ne:
+        f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
+    if ti.static(closed) or i > 0:
+        im = _nb(i, n, -1, closed)
+        f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+    if ti.static(feats & L.F_ENDS):
+        wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
+    if ti.static(feats & L.F_OVERDAMPED):
+        wv[b, i, L.V_KX] = mobility(wv, par, b, i, n, f, closed, feats)
+    else:
+        wv[b, i, L.V_KV] = f * inv_mass_held(par, b, i, n, closed, feats)
+        wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
 
 
 @ti.func
 def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
-                                  closed: ti.template(), feats: ti.template()):
+                                  closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
     """`tension_and_acceleration` with the factored matrix. Overdamped: the
     tension makes the velocity ẋ = M(q + tension forces) meet the constraint
     t_j·(ẋ_{j+1} − ẋ_j) = r h, and V_KX holds ẋ (V_KV is unused)."""
     ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange((b0, b1), ne):
-        r = par[b, L.P_R]
-        jp = _nb(j, n, 1, closed)
-        t = wv[b, j, L.V_T]
-        dq = (mobility(wv, par, b, jp, n, wv[b, jp, L.V_Q], closed, feats)
-              - mobility(wv, par, b, j, n, wv[b, j, L.V_Q], closed, feats))
-        if ti.static(feats & L.F_OVERDAMPED):
-            ws[b, j, L.S_RHS] = r * par[b, L.P_H] - t.dot(dq)
-        else:
-            de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
-            dperp = de - de.dot(t) * t
-            g = r * r * par[b, L.P_H] - dperp.dot(dperp) * ws[b, j, L.S_IL]
-            ws[b, j, L.S_RHS] = g - t.dot(dq)
+    if ti.static(serial):
+        for b in range(b0, b1):
+            for j in range(ne):
+                _tension_rhs_lean(wv, ws, par, b, j, n, closed, feats)
+    else:
+        for b, j in ti.ndrange((b0, b1), ne):
+            _tension_rhs_lean(wv, ws, par, b, j, n, closed, feats)
     for b in range(b0, b1):
         solve_lean(ws, par, b, n, closed)
-    for b, i in ti.ndrange((b0, b1), n):
-        ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
-        f = wv[b, i, L.V_Q]
-        if ti.static(closed) or i < ne:
-            f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
-        if ti.static(closed) or i > 0:
-            im = _nb(i, n, -1, closed)
-            f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
-        if ti.static(feats & L.F_ENDS):
-            wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
-        if ti.static(feats & L.F_OVERDAMPED):
-            wv[b, i, L.V_KX] = mobility(wv, par, b, i, n, f, closed, feats)
-        else:
-            wv[b, i, L.V_KV] = f * inv_mass_held(par, b, i, n, closed, feats)
-            wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
-
-
-@ti.func
-def twist_rates_lean(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
-    """Inertial: ṁ, ω̇ as `twist_rates`. Overdamped: torque balance ζ_r m = ω_s
-    (C = 1) and ω̇ = m_s + κB·Ṫ − rω, a diffusion equation (the geometric rate
-    is not formed here: the implicit integrator adds it exactly)."""
-    ne = n if ti.static(closed) else n - 1
-    for b, j in ti.ndrange((b0, b1), n):
-        ih = par[b, L.P_IH]
-        km = 0.0
-        if ti.static(closed) or j < ne:
-            dw = (ws[b, _nb(j, n, 1, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih
-            if ti.static(feats & L.F_OVERDAMPED):
-                km = dw / par[b, L.P_ZROT]
-            else:
-                km = dw - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
-        ws[b, j, L.S_KM] = km
-    for b, j in ti.ndrange((b0, b1), n):
-        ih = par[b, L.P_IH]
-        kw = 0.0
-        if ti.static(closed) or (j > 0 and j < n - 1):
-            m = ws[b, j, L.S_MS]
-            mm = ws[b, _nb(j, n, -1, closed), L.S_MS]
-            if ti.static(feats & L.F_OVERDAMPED):
-                m = ws[b, j, L.S_KM]
-                mm = ws[b, _nb(j, n, -1, closed), L.S_KM]
-            kw = (m - mm) * ih + ws[b, j, L.S_GEO] - par[b, L.P_R] * ws[b, j, L.S_WS]
-        ws[b, j, L.S_KW] = kw
+    if ti.static(serial):
+        for b in range(b0, b1):
+            for i in range(n):
+                _node_accel_lean(wv, ws, par, b, i, n, closed, feats)
+    else:
+        for b, i in ti.ndrange((b0, b1), n):
+            _node_accel_lean(wv, ws, par, b, i, n, closed, feats)
 
 
 @ti.func
 def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n,
-                        closed: ti.template(), feats: ti.template()):
+                        closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
     """The stage derivatives like `evaluate_stage` at h = P_H, for a stage
     velocity that is already on the constraint (it is not projected again),
     without the geometric twist rate (see `elastic_forces_lean`).
-    Overdamped: V_KX = ẋ from the forces at V_XS, S_WS (V_VS is unused)."""
-    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
-    elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats)
+    Overdamped: V_KX = ẋ from the forces at V_XS, S_WS (V_VS is unused).
+    `serial`: the caller's loop around this is serial (see above)."""
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
+    elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
     if ti.static(feats & L.F_CONTACT):
         C.contact_forces(wv, ws, par, cells, b0, b1, n, closed, True)
         for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
-    tension_and_acceleration_lean(wv, ws, par, b0, b1, n, closed, feats)
-    twist_rates_lean(ws, par, b0, b1, n, closed, feats)
+    tension_and_acceleration_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
 
 
 @ti.func
@@ -437,7 +502,7 @@ def evaluate_repeat(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA
         n = x.shape[1]
         load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
         if ti.static(lean):
-            evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats)
+            evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats, True)
         else:
             evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, feats)
 
@@ -451,6 +516,6 @@ def evaluate_overdamped(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws:
     for _ in range(1):
         n = x.shape[1]
         load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
-        evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats)
+        evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats, True)
         for b, i in ti.ndrange(x.shape[0], n):
             v[b, i] = wv[b, i, L.V_KX]
