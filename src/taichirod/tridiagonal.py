@@ -258,7 +258,8 @@ def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, 
             a = c
         for k in range(1, ne):
             j = ne - 1 - k
-            ws[b, j, L.S_Z] = ws[b, j, L.S_Z] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_Z]
+            z = ws[b, j, L.S_Z] - ws[b, j, L.S_CP] * z     # z_{j+1} carried in a register
+            ws[b, j, L.S_Z] = z
         par[b, L.P_TA0G] = a0 / gam
         par[b, L.P_TDEN] = 1.0 + ws[b, 0, L.S_Z] + a0 / gam * ws[b, ne - 1, L.S_Z]
 
@@ -271,9 +272,11 @@ def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(
     for j in range(ne):
         y = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
         ws[b, j, L.S_SOL] = y
+    s = y                               # the back substitution carries T_{j+1} in a register
     for k in range(1, ne):
         j = ne - 1 - k
-        ws[b, j, L.S_SOL] = ws[b, j, L.S_SOL] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_SOL]
+        s = ws[b, j, L.S_SOL] - ws[b, j, L.S_CP] * s
+        ws[b, j, L.S_SOL] = s
     if ti.static(closed):
         fac = (ws[b, 0, L.S_SOL] + par[b, L.P_TA0G] * ws[b, ne - 1, L.S_SOL]) / par[b, L.P_TDEN]
         for j in range(ne):

@@ -421,18 +421,32 @@ def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
 
 
 @ti.func
-def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1, n, cdt, first):
-    for b, i in ti.ndrange((b0, b1), n):
-        if first:
-            wv[b, i, L.V_XS] = x[b, i]
-            wv[b, i, L.V_VS] = v[b, i]
-            ws[b, i, L.S_WS] = omega[b, i]
-            ws[b, i, L.S_MS] = spin[b, i]
-        else:
-            wv[b, i, L.V_XS] = x[b, i] + cdt * wv[b, i, L.V_KX]
-            wv[b, i, L.V_VS] = v[b, i] + cdt * wv[b, i, L.V_KV]
-            ws[b, i, L.S_WS] = omega[b, i] + cdt * ws[b, i, L.S_KW]
-            ws[b, i, L.S_MS] = spin[b, i] + cdt * ws[b, i, L.S_KM]
+def _load_node(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+               ws: ti.template(), b, i, cdt, first):
+    if first:
+        wv[b, i, L.V_XS] = x[b, i]
+        wv[b, i, L.V_VS] = v[b, i]
+        ws[b, i, L.S_WS] = omega[b, i]
+        ws[b, i, L.S_MS] = spin[b, i]
+    else:
+        wv[b, i, L.V_XS] = x[b, i] + cdt * wv[b, i, L.V_KX]
+        wv[b, i, L.V_VS] = v[b, i] + cdt * wv[b, i, L.V_KV]
+        ws[b, i, L.S_WS] = omega[b, i] + cdt * ws[b, i, L.S_KW]
+        ws[b, i, L.S_MS] = spin[b, i] + cdt * ws[b, i, L.S_KM]
+
+
+@ti.func
+def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1, n, cdt, first,
+               serial: ti.template() = False):
+    """The stage inputs V_XS, V_VS, S_WS, S_MS from the state (`first`) or the
+    state plus cdt × the last stage derivatives. `serial`: see the lean evaluation."""
+    if ti.static(serial):
+        for b in range(b0, b1):
+            for i in range(n):
+                _load_node(x, v, omega, spin, wv, ws, b, i, cdt, first)
+    else:
+        for b, i in ti.ndrange((b0, b1), n):
+            _load_node(x, v, omega, spin, wv, ws, b, i, cdt, first)
 
 
 @ti.func
@@ -500,10 +514,11 @@ def evaluate_repeat(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA
     ti.loop_config(serialize=True)
     for _ in range(k):
         n = x.shape[1]
-        load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
         if ti.static(lean):
+            load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1, True)
             evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats, True)
         else:
+            load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
             evaluate_stage(wv, ws, par, cells, 0, x.shape[0], n, 0.0, closed, feats)
 
 
@@ -515,7 +530,7 @@ def evaluate_overdamped(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws:
     ti.loop_config(serialize=True)
     for _ in range(1):
         n = x.shape[1]
-        load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1)
+        load_stage(x, v, omega, spin, wv, ws, 0, x.shape[0], n, 0.0, 1, True)
         evaluate_stage_lean(wv, ws, par, cells, 0, x.shape[0], n, closed, feats, True)
         for b, i in ti.ndrange(x.shape[0], n):
             v[b, i] = wv[b, i, L.V_KX]
