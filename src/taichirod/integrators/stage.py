@@ -211,7 +211,6 @@ def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.templat
     e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
     le = e.norm()
     il = 1.0 / le
-    wv[b, j, L.V_E] = e
     ws[b, j, L.S_L] = le
     ws[b, j, L.S_IL] = il
     wv[b, j, L.V_T] = e * il
@@ -220,7 +219,7 @@ def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.templat
 @ti.func
 def compute_edges_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
                        feats: ti.template(), serial: ti.template() = False):
-    """e_j, l_j, 1/l_j, t_j; 1/h per rod; the constraint matrix factored."""
+    """l_j, 1/l_j, t_j; 1/h per rod; the constraint matrix factored."""
     ne = n if ti.static(closed) else n - 1
     if ti.static(serial):
         for b in range(b0, b1):
@@ -266,16 +265,17 @@ def twist_rates_lean(ws: ti.template(), par: ti.template(), b, j, n, closed: ti.
 
 
 @ti.func
-def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
-                 feats: ti.template()):
-    """Vertex i: the bending + twist-coupling gradients G0, G1 and the twist rates."""
+def _vertex_grads(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
+    """Vertex i: the bending + twist-coupling gradients (∂E/∂e_{i−1}, ∂E/∂e_i)
+    (0 at an open rod's end vertices)."""
     g0 = ti.Vector([0.0, 0.0, 0.0])
     g1 = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or (i > 0 and i < n - 1):
         im = _nb(i, n, -1, closed)
         ih = par[b, L.P_IH]
-        e0 = wv[b, im, L.V_E]
-        e1 = wv[b, i, L.V_E]
+        xi = wv[b, i, L.V_XS]
+        e0 = xi - wv[b, im, L.V_XS]                  # the edge vectors again (`_edge_lean`'s e)
+        e1 = wv[b, _nb(i, n, 1, closed), L.V_XS] - xi
         l0 = ws[b, im, L.S_L]
         l1 = ws[b, i, L.S_L]
         il0 = ws[b, im, L.S_IL]
@@ -289,6 +289,14 @@ def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i,
         half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
         g0 += (half * il0) * kb
         g1 += (half * il1) * kb
+    return g0, g1
+
+
+@ti.func
+def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
+                 feats: ti.template()):
+    """Vertex i: G0, G1 (`_vertex_grads`) and the twist rates, stored."""
+    g0, g1 = _vertex_grads(wv, ws, par, b, i, n, closed)
     wv[b, i, L.V_G0] = g0
     wv[b, i, L.V_G1] = g1
     km, kw = twist_rates_lean(ws, par, b, i, n, closed, feats)
@@ -297,14 +305,16 @@ def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i,
 
 
 @ti.func
-def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
-    """Node i: the non-tension force q_i (edge gradients scattered, drag, loads)."""
+def _node_force_from(wv: ti.template(), par: ti.template(), b, i, n, g1i, g0ip, g1im, g0i, closed: ti.template(),
+                     feats: ti.template()):
+    """Node i: the non-tension force q_i from the gradients G1_i, G0_{i+1} (edge i)
+    and G1_{i−1}, G0_i (edge i−1), drag and loads; stored in V_Q and returned."""
     ne = n if ti.static(closed) else n - 1
     f = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or i < ne:          # edge i: G1 of vertex i, G0 of vertex i+1
-        f += wv[b, i, L.V_G1] + wv[b, _nb(i, n, 1, closed), L.V_G0]
+        f += g1i + g0ip
     if ti.static(closed) or i > 0:           # edge i−1
-        f -= wv[b, _nb(i, n, -1, closed), L.V_G1] + wv[b, i, L.V_G0]
+        f -= g1im + g0i
     mu = 1.0 / _inv_mass(par[b, L.P_IH], i, n, closed)
     if ti.static(feats & L.F_OVERDAMPED):
         if ti.static(feats & L.F_BODY):
@@ -317,6 +327,57 @@ def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.
         if i == n - 1:
             f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
     wv[b, i, L.V_Q] = f
+    return f
+
+
+@ti.func
+def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
+    """Node i: q_i from the stored G0, G1 of vertices i−1, i, i+1."""
+    _node_force_from(wv, par, b, i, n, wv[b, i, L.V_G1], wv[b, _nb(i, n, 1, closed), L.V_G0],
+                     wv[b, _nb(i, n, -1, closed), L.V_G1], wv[b, i, L.V_G0], closed, feats)
+
+
+@ti.func
+def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
+                        feats: ti.template()):
+    """Rod b, one serial sweep: vertex i's gradients and twist rates, then node
+    i−1's force and (without contact, which adds to q later) edge i−2's
+    tension right-hand side, the gradients of vertices i−2..i and the forces of
+    nodes i−2, i−1 carried in registers (V_G0, V_G1 not stored). A closed rod's
+    node 0 needs vertex n−1 (formed first), node n−1 vertex 0 and edge n−1
+    node 0 (kept)."""
+    zero = ti.Vector([0.0, 0.0, 0.0])
+    pp1 = zero                   # G1 of vertex i−2
+    p0 = zero                    # G0, G1 of vertex i−1
+    p1 = zero
+    first0 = zero                # G0 of vertex 0
+    qp = zero                    # q of node i−2
+    q0 = zero                    # q of node 0
+    if ti.static(closed):
+        _g0, gl1 = _vertex_grads(wv, ws, par, b, n - 1, n, closed)
+        pp1 = gl1
+    for i in range(n):
+        km, kw = twist_rates_lean(ws, par, b, i, n, closed, feats)
+        ws[b, i, L.S_KM] = km
+        ws[b, i, L.S_KW] = kw
+        g0, g1 = _vertex_grads(wv, ws, par, b, i, n, closed)
+        if i == 0:
+            first0 = g0
+        else:
+            q = _node_force_from(wv, par, b, i - 1, n, p1, g0, pp1, p0, closed, feats)
+            if i == 1:
+                q0 = q
+            elif ti.static(not (feats & L.F_CONTACT)):    # (contact adds to q first)
+                _tension_rhs_from(wv, ws, par, b, i - 2, n, qp, q, closed, feats)
+            qp = q
+            pp1 = p1
+        p0 = g0
+        p1 = g1
+    q = _node_force_from(wv, par, b, n - 1, n, p1, first0, pp1, p0, closed, feats)
+    if ti.static(not (feats & L.F_CONTACT)):
+        _tension_rhs_from(wv, ws, par, b, n - 2, n, qp, q, closed, feats)
+        if ti.static(closed):
+            _tension_rhs_from(wv, ws, par, b, n - 1, n, q, q0, closed, feats)
 
 
 @ti.func
@@ -326,14 +387,11 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
     in the overdamped model (it is the mobility there). The geometric twist
     rate is not formed (S_GEO is not written): the implicit integrator adds the
     geometric twist of each stage exactly instead. The twist rates S_KM, S_KW
-    (`twist_rates_lean`) are formed in the vertex loop."""
+    (`twist_rates_lean`) are formed in the vertex loop. `serial`: one sweep per
+    rod (`_elastic_rod_serial`; V_G0, V_G1 are not stored)."""
     if ti.static(serial):
         for b in range(b0, b1):
-            for i in range(n):
-                _vertex_lean(wv, ws, par, b, i, n, closed, feats)
-        for b in range(b0, b1):
-            for i in range(n):
-                _node_force_lean(wv, par, b, i, n, closed, feats)
+            _elastic_rod_serial(wv, ws, par, b, n, closed, feats)
     else:
         for b, i in ti.ndrange((b0, b1), n):
             _vertex_lean(wv, ws, par, b, i, n, closed, feats)
@@ -344,11 +402,18 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
 @ti.func
 def _tension_rhs_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, j, n, closed: ti.template(),
                       feats: ti.template()):
+    _tension_rhs_from(wv, ws, par, b, j, n, wv[b, j, L.V_Q], wv[b, _nb(j, n, 1, closed), L.V_Q], closed, feats)
+
+
+@ti.func
+def _tension_rhs_from(wv: ti.template(), ws: ti.template(), par: ti.template(), b, j, n, qj, qjp,
+                      closed: ti.template(), feats: ti.template()):
+    """Edge j's right-hand side of the tension system (S_RHS), from q_j, q_{j+1}."""
     r = par[b, L.P_R]
     jp = _nb(j, n, 1, closed)
     t = wv[b, j, L.V_T]
-    dq = (mobility(wv, par, b, jp, n, wv[b, jp, L.V_Q], closed, feats)
-          - mobility(wv, par, b, j, n, wv[b, j, L.V_Q], closed, feats))
+    dq = (mobility(wv, par, b, jp, n, qjp, closed, feats)
+          - mobility(wv, par, b, j, n, qj, closed, feats))
     if ti.static(feats & L.F_OVERDAMPED):
         ws[b, j, L.S_RHS] = r * par[b, L.P_H] - t.dot(dq)
     else:
@@ -362,20 +427,28 @@ def _tension_rhs_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), 
 def _node_accel_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
                      feats: ti.template()):
     ne = n if ti.static(closed) else n - 1
-    ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
+    sol = ws[b, i, L.S_SOL]
     f = wv[b, i, L.V_Q]
     if ti.static(closed) or i < ne:
-        f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
+        f += sol * wv[b, i, L.V_T]
     if ti.static(closed) or i > 0:
         im = _nb(i, n, -1, closed)
         f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
-    if ti.static(feats & L.F_ENDS):
-        wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
+    # every load before the first store (a store makes the next access reload the arrays' pointers)
     if ti.static(feats & L.F_OVERDAMPED):
-        wv[b, i, L.V_KX] = mobility(wv, par, b, i, n, f, closed, feats)
+        kx = mobility(wv, par, b, i, n, f, closed, feats)
+        ws[b, i, L.S_TEN] = sol
+        if ti.static(feats & L.F_ENDS):
+            wv[b, i, L.V_F] = f              # at a held node: minus the support's reaction
+        wv[b, i, L.V_KX] = kx
     else:
-        wv[b, i, L.V_KV] = f * inv_mass_held(par, b, i, n, closed, feats)
-        wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
+        kv = f * inv_mass_held(par, b, i, n, closed, feats)
+        vs = wv[b, i, L.V_VS]
+        ws[b, i, L.S_TEN] = sol
+        if ti.static(feats & L.F_ENDS):
+            wv[b, i, L.V_F] = f
+        wv[b, i, L.V_KV] = kv
+        wv[b, i, L.V_KX] = vs
 
 
 @ti.func
@@ -385,7 +458,9 @@ def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.
     tension makes the velocity ẋ = M(q + tension forces) meet the constraint
     t_j·(ẋ_{j+1} − ẋ_j) = r h, and V_KX holds ẋ (V_KV is unused)."""
     ne = n if ti.static(closed) else n - 1
-    if ti.static(serial):
+    if ti.static(serial and not (feats & L.F_CONTACT)):
+        pass                                # S_RHS formed in `_elastic_rod_serial`
+    elif ti.static(serial):
         for b in range(b0, b1):
             for j in range(ne):
                 _tension_rhs_lean(wv, ws, par, b, j, n, closed, feats)
