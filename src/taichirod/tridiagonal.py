@@ -265,9 +265,12 @@ def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, 
 
 
 @ti.func
-def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template()):
-    """ws[.., S_RHS] → ws[.., S_SOL] with the factors of `factor_lean`."""
+def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(), correct: ti.template() = True):
+    """ws[.., S_RHS] → ws[.., S_SOL] with the factors of `factor_lean`. Returns
+    the closed rod's Sherman–Morrison factor fac (0 open); `correct` False: S_SOL
+    is left without the correction −fac·S_Z, for the caller to apply."""
     ne = n if ti.static(closed) else n - 1
+    fac = 0.0
     y = 0.0
     for j in range(ne):
         y = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
@@ -279,5 +282,7 @@ def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(
         ws[b, j, L.S_SOL] = s
     if ti.static(closed):
         fac = (ws[b, 0, L.S_SOL] + par[b, L.P_TA0G] * ws[b, ne - 1, L.S_SOL]) / par[b, L.P_TDEN]
-        for j in range(ne):
-            ws[b, j, L.S_SOL] = ws[b, j, L.S_SOL] - fac * ws[b, j, L.S_Z]
+        if ti.static(correct):
+            for j in range(ne):
+                ws[b, j, L.S_SOL] = ws[b, j, L.S_SOL] - fac * ws[b, j, L.S_Z]
+    return fac

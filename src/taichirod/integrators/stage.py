@@ -208,12 +208,14 @@ def _nb(i, n, d, closed: ti.template()):
 
 @ti.func
 def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
+    """Edge j: l_j, 1/l_j, t_j stored; returns (e_j, l_j, 1/l_j)."""
     e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
     le = e.norm()
     il = 1.0 / le
     ws[b, j, L.S_L] = le
     ws[b, j, L.S_IL] = il
     wv[b, j, L.V_T] = e * il
+    return e, le, il
 
 
 @ti.func
@@ -272,23 +274,27 @@ def _vertex_grads(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i
     g1 = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or (i > 0 and i < n - 1):
         im = _nb(i, n, -1, closed)
-        ih = par[b, L.P_IH]
         xi = wv[b, i, L.V_XS]
         e0 = xi - wv[b, im, L.V_XS]                  # the edge vectors again (`_edge_lean`'s e)
         e1 = wv[b, _nb(i, n, 1, closed), L.V_XS] - xi
-        l0 = ws[b, im, L.S_L]
-        l1 = ws[b, i, L.S_L]
-        il0 = ws[b, im, L.S_IL]
-        il1 = ws[b, i, L.S_IL]
-        iden = 1.0 / (l0 * l1 + e0.dot(e1))
-        kb = 2.0 * iden * e0.cross(e1)
-        k2 = kb.dot(kb)
-        sc = par[b, L.P_GINV] * ih * iden
-        g0 = sc * (2.0 * e1.cross(kb) - k2 * ((l1 * il0) * e0 + e1))
-        g1 = sc * (2.0 * kb.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
-        half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
-        g0 += (half * il0) * kb
-        g1 += (half * il1) * kb
+        g0, g1 = _vertex_grads_from(ws, par, b, i, e0, e1, ws[b, im, L.S_L], ws[b, i, L.S_L], ws[b, im, L.S_IL],
+                                    ws[b, i, L.S_IL])
+    return g0, g1
+
+
+@ti.func
+def _vertex_grads_from(ws: ti.template(), par: ti.template(), b, i, e0, e1, l0, l1, il0, il1):
+    """`_vertex_grads` of an inner vertex from its edges (e, l, 1/l)."""
+    ih = par[b, L.P_IH]
+    iden = 1.0 / (l0 * l1 + e0.dot(e1))
+    kb = 2.0 * iden * e0.cross(e1)
+    k2 = kb.dot(kb)
+    sc = par[b, L.P_GINV] * ih * iden
+    g0 = sc * (2.0 * e1.cross(kb) - k2 * ((l1 * il0) * e0 + e1))
+    g1 = sc * (2.0 * kb.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
+    half = 0.5 * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0])
+    g0 += (half * il0) * kb
+    g1 += (half * il1) * kb
     return g0, g1
 
 
@@ -340,12 +346,14 @@ def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.
 @ti.func
 def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
                         feats: ti.template()):
-    """Rod b, one serial sweep: vertex i's gradients and twist rates, then node
-    i−1's force and (without contact, which adds to q later) edge i−2's
-    tension right-hand side, the gradients of vertices i−2..i and the forces of
-    nodes i−2, i−1 carried in registers (V_G0, V_G1 not stored). A closed rod's
-    node 0 needs vertex n−1 (formed first), node n−1 vertex 0 and edge n−1
-    node 0 (kept)."""
+    """Rod b, one serial sweep: edge i (`_edge_lean`: l, 1/l, t stored), vertex
+    i's gradients and twist rates, then node i−1's force and (without contact,
+    which adds to q later) edge i−2's tension right-hand side. The edges i−1,
+    i, the gradients of vertices i−2..i and the forces of nodes i−2, i−1 are
+    carried in registers (V_G0, V_G1 not stored). A closed rod forms edges
+    n−2, n−1 and vertex n−1 first (node 0 needs its G1); node n−1 needs vertex
+    0 and edge n−1 node 0 (kept). P_IH must be set; the factorisation
+    (which needs t_{j+1}) comes after."""
     zero = ti.Vector([0.0, 0.0, 0.0])
     pp1 = zero                   # G1 of vertex i−2
     p0 = zero                    # G0, G1 of vertex i−1
@@ -353,14 +361,42 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
     first0 = zero                # G0 of vertex 0
     qp = zero                    # q of node i−2
     q0 = zero                    # q of node 0
+    em = zero                    # edge i−1: e, l, 1/l
+    lm = 0.0
+    ilm = 0.0
+    ea = zero                    # closed: edges n−2 and n−1, formed first
+    la = 0.0
+    ila = 0.0
+    eb = zero
+    lb = 0.0
+    ilb = 0.0
     if ti.static(closed):
-        _g0, gl1 = _vertex_grads(wv, ws, par, b, n - 1, n, closed)
+        ea, la, ila = _edge_lean(wv, ws, b, n - 2, n, closed)
+        eb, lb, ilb = _edge_lean(wv, ws, b, n - 1, n, closed)
+        _g0, gl1 = _vertex_grads_from(ws, par, b, n - 1, ea, eb, la, lb, ila, ilb)
         pp1 = gl1
+        em, lm, ilm = eb, lb, ilb
     for i in range(n):
+        e1 = zero
+        l1 = 0.0
+        il1 = 0.0
+        if ti.static(closed):
+            if i < n - 2:
+                e1, l1, il1 = _edge_lean(wv, ws, b, i, n, closed)
+            elif i == n - 2:
+                e1, l1, il1 = ea, la, ila
+            else:
+                e1, l1, il1 = eb, lb, ilb
+        else:
+            if i < n - 1:
+                e1, l1, il1 = _edge_lean(wv, ws, b, i, n, closed)
         km, kw = twist_rates_lean(ws, par, b, i, n, closed, feats)
         ws[b, i, L.S_KM] = km
         ws[b, i, L.S_KW] = kw
-        g0, g1 = _vertex_grads(wv, ws, par, b, i, n, closed)
+        g0 = zero
+        g1 = zero
+        if ti.static(closed) or (i > 0 and i < n - 1):
+            g0, g1 = _vertex_grads_from(ws, par, b, i, em, e1, lm, l1, ilm, il1)
         if i == 0:
             first0 = g0
         else:
@@ -373,6 +409,9 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
             pp1 = p1
         p0 = g0
         p1 = g1
+        em = e1
+        lm = l1
+        ilm = il1
     q = _node_force_from(wv, par, b, n - 1, n, p1, first0, pp1, p0, closed, feats)
     if ti.static(not (feats & L.F_CONTACT)):
         _tension_rhs_from(wv, ws, par, b, n - 2, n, qp, q, closed, feats)
@@ -388,7 +427,8 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
     rate is not formed (S_GEO is not written): the implicit integrator adds the
     geometric twist of each stage exactly instead. The twist rates S_KM, S_KW
     (`twist_rates_lean`) are formed in the vertex loop. `serial`: one sweep per
-    rod (`_elastic_rod_serial`; V_G0, V_G1 are not stored)."""
+    rod (`_elastic_rod_serial`, which also forms the edges; V_G0, V_G1 are
+    not stored)."""
     if ti.static(serial):
         for b in range(b0, b1):
             _elastic_rod_serial(wv, ws, par, b, n, closed, feats)
@@ -426,14 +466,26 @@ def _tension_rhs_from(wv: ti.template(), ws: ti.template(), par: ti.template(), 
 @ti.func
 def _node_accel_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
                      feats: ti.template()):
-    ne = n if ti.static(closed) else n - 1
-    sol = ws[b, i, L.S_SOL]
-    f = wv[b, i, L.V_Q]
-    if ti.static(closed) or i < ne:
-        f += sol * wv[b, i, L.V_T]
+    solm = 0.0
+    tm = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or i > 0:
         im = _nb(i, n, -1, closed)
-        f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+        solm = ws[b, im, L.S_SOL]
+        tm = wv[b, im, L.V_T]
+    _node_accel_from(wv, ws, par, b, i, n, ws[b, i, L.S_SOL], wv[b, i, L.V_T], solm, tm, closed, feats)
+
+
+@ti.func
+def _node_accel_from(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, sol, t, solm, tm,
+                     closed: ti.template(), feats: ti.template()):
+    """Node i's total force and rate from the tensions and tangents of edges i
+    (sol, t) and i−1 (solm, tm); S_TEN_i = sol."""
+    ne = n if ti.static(closed) else n - 1
+    f = wv[b, i, L.V_Q]
+    if ti.static(closed) or i < ne:
+        f += sol * t
+    if ti.static(closed) or i > 0:
+        f -= solm * tm
     # every load before the first store (a store makes the next access reload the arrays' pointers)
     if ti.static(feats & L.F_OVERDAMPED):
         kx = mobility(wv, par, b, i, n, f, closed, feats)
@@ -467,13 +519,27 @@ def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.
     else:
         for b, j in ti.ndrange((b0, b1), ne):
             _tension_rhs_lean(wv, ws, par, b, j, n, closed, feats)
-    for b in range(b0, b1):
-        solve_lean(ws, par, b, n, closed)
     if ti.static(serial):
         for b in range(b0, b1):
+            # the solve's closed-rod correction applied here, tension and tangent of edge i−1 carried
+            fac = solve_lean(ws, par, b, n, closed, False)
+            solm = 0.0
+            tm = ti.Vector([0.0, 0.0, 0.0])
+            if ti.static(closed):
+                solm = ws[b, n - 1, L.S_SOL] - fac * ws[b, n - 1, L.S_Z]
+                tm = wv[b, n - 1, L.V_T]
             for i in range(n):
-                _node_accel_lean(wv, ws, par, b, i, n, closed, feats)
+                sol = ws[b, i, L.S_SOL]
+                if ti.static(closed):
+                    sol = sol - fac * ws[b, i, L.S_Z]
+                    ws[b, i, L.S_SOL] = sol
+                t = wv[b, i, L.V_T]
+                _node_accel_from(wv, ws, par, b, i, n, sol, t, solm, tm, closed, feats)
+                solm = sol
+                tm = t
     else:
+        for b in range(b0, b1):
+            solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
             _node_accel_lean(wv, ws, par, b, i, n, closed, feats)
 
@@ -486,8 +552,15 @@ def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
     without the geometric twist rate (see `elastic_forces_lean`).
     Overdamped: V_KX = ẋ from the forces at V_XS, S_WS (V_VS is unused).
     `serial`: the caller's loop around this is serial (see above)."""
-    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
-    elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
+    if ti.static(serial):             # the edges in the elastic sweep, then the factorisation
+        for b in range(b0, b1):
+            par[b, L.P_IH] = 1.0 / par[b, L.P_H]
+        elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
+        for b in range(b0, b1):
+            factor_lean(wv, ws, par, b, n, closed, feats)
+    else:
+        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
+        elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats)
     if ti.static(feats & L.F_CONTACT):
         C.contact_forces(wv, ws, par, cells, b0, b1, n, closed, True)
         for b, i in ti.ndrange((b0, b1), n):
