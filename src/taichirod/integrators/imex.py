@@ -570,7 +570,7 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 @ti.func
 def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
                   ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
-                  closed: ti.template(), feats: ti.template()):
+                  closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
     """Stage s of the attempt (s = 0: at yₙ, s = 1: at Y2): f there, E = f − I,
     the next stage's base Y*, and its implicit solve:
       s = 0:  Y* = yₙ + γdt E(yₙ)                                   → Y2,
@@ -582,7 +582,7 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     for b, i in ti.ndrange((b0, b1), n):
         if s == 1:
             ws[b, i, L.S_M2] = ws[b, i, L.S_MS]
-    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats)
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)   # serial: `stage.evaluate_stage_lean`
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
     if ti.static(feats & L.F_OVERDAMPED):
         for b, i in ti.ndrange((b0, b1), n):     # I_ω(Y2), before the loop below overwrites S_WS
@@ -822,7 +822,7 @@ def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.
     while par[b, L.P_T] < t_target and k < max_attempts and par[b, L.P_FAIL] == 0.0:
         attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed, feats)
         for s in range(2):
-            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats)
+            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats, True)
         error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed, feats)
         finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, feats)
         k += 1
