@@ -211,6 +211,21 @@ def _row(wv: ti.template(), par: ti.template(), b, j, n, closed: ti.template(), 
 
 
 @ti.func
+def row_t(wv: ti.template(), par: ti.template(), b, j, t, tk, n, closed: ti.template(), feats: ti.template()):
+    """`_row` with t_j = t and t_{j+1} = tk given (tk unused for an open rod's last row)."""
+    ne = n if ti.static(closed) else n - 1
+    k = _next(j, ne, closed)
+    d = -(t.dot(mobility(wv, par, b, j, n, t, closed, feats)) + t.dot(mobility(wv, par, b, k, n, t, closed, feats)))
+    c = 0.0
+    if ti.static(closed) or j < ne - 1:
+        c = t.dot(mobility(wv, par, b, k, n, tk, closed, feats))
+    if ti.static(feats & L.F_ENDS):
+        if is_held(par, b, j, n) and is_held(par, b, k, n):
+            d = -2.0 * par[b, L.P_IH]
+    return d, c
+
+
+@ti.func
 def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
                 feats: ti.template()):
     """Factor rod b's constraint (tension) matrix from the unit tangents V_T
@@ -265,16 +280,21 @@ def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, 
 
 
 @ti.func
-def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(), correct: ti.template() = True):
+def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(), correct: ti.template() = True,
+               forward: ti.template() = True):
     """ws[.., S_RHS] → ws[.., S_SOL] with the factors of `factor_lean`. Returns
     the closed rod's Sherman–Morrison factor fac (0 open); `correct` False: S_SOL
-    is left without the correction −fac·S_Z, for the caller to apply."""
+    is left without the correction −fac·S_Z, for the caller to apply;
+    `forward` False: the forward sweep is already in S_SOL."""
     ne = n if ti.static(closed) else n - 1
     fac = 0.0
     y = 0.0
-    for j in range(ne):
-        y = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
-        ws[b, j, L.S_SOL] = y
+    if ti.static(forward):
+        for j in range(ne):
+            y = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
+            ws[b, j, L.S_SOL] = y
+    else:
+        y = ws[b, ne - 1, L.S_SOL]
     s = y                               # the back substitution carries T_{j+1} in a register
     for k in range(1, ne):
         j = ne - 1 - k

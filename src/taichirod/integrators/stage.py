@@ -26,7 +26,7 @@ from .. import contact as C
 from .. import layout as L
 from ..elastic import geometric_twist_rate, vertex_gradients
 from ..tridiagonal import (_inv_mass, constraint_force, factor_lean, inv_mass_held, mobility, node_mass, node_tangent,
-                           solve_lean, solve_rod)
+                           row_t, solve_lean, solve_rod)
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -208,14 +208,15 @@ def _nb(i, n, d, closed: ti.template()):
 
 @ti.func
 def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
-    """Edge j: l_j, 1/l_j, t_j stored; returns (e_j, l_j, 1/l_j)."""
+    """Edge j: l_j, 1/l_j, t_j stored; returns (e_j, l_j, 1/l_j, t_j)."""
     e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
     le = e.norm()
     il = 1.0 / le
+    t = e * il
     ws[b, j, L.S_L] = le
     ws[b, j, L.S_IL] = il
-    wv[b, j, L.V_T] = e * il
-    return e, le, il
+    wv[b, j, L.V_T] = t
+    return e, le, il, t
 
 
 @ti.func
@@ -344,16 +345,34 @@ def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.
 
 
 @ti.func
+def _edge_back(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
+    """Edge j as `_edge_lean` stored it (e: the same difference again)."""
+    return (wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS], ws[b, j, L.S_L], ws[b, j, L.S_IL],
+            wv[b, j, L.V_T])
+
+
+@ti.func
+def _forward(ws: ti.template(), b, j, y):
+    """`solve_lean`'s forward sweep at row j (the factors of row j stored)."""
+    yj = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
+    ws[b, j, L.S_SOL] = yj
+    return yj
+
+
+@ti.func
 def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
                         feats: ti.template()):
     """Rod b, one serial sweep: edge i (`_edge_lean`: l, 1/l, t stored), vertex
-    i's gradients and twist rates, then node i−1's force and (without contact,
-    which adds to q later) edge i−2's tension right-hand side. The edges i−1,
-    i, the gradients of vertices i−2..i and the forces of nodes i−2, i−1 are
+    i's gradients and twist rates, row i−1 of the tension matrix factored
+    (`factor_lean`'s loop), node i−1's force and, without contact (which adds
+    to q later), edge i−2's tension right-hand side and its forward
+    substitution (`solve_lean`'s). The edges i−1, i, the gradients of
+    vertices i−2..i, the forces of nodes i−2, i−1 and the recurrences are
     carried in registers (V_G0, V_G1 not stored). A closed rod forms edges
-    n−2, n−1 and vertex n−1 first (node 0 needs its G1); node n−1 needs vertex
-    0 and edge n−1 node 0 (kept). P_IH must be set; the factorisation
-    (which needs t_{j+1}) comes after."""
+    n−2, n−1, 0, 1, vertex n−1 (node 0 needs its G1) and matrix rows n−1 and
+    0 first; the rows and right-hand sides that wrap round come after the
+    loop. P_IH must be set."""
+    ne = n if ti.static(closed) else n - 1
     zero = ti.Vector([0.0, 0.0, 0.0])
     pp1 = zero                   # G1 of vertex i−2
     p0 = zero                    # G0, G1 of vertex i−1
@@ -361,35 +380,45 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
     first0 = zero                # G0 of vertex 0
     qp = zero                    # q of node i−2
     q0 = zero                    # q of node 0
-    em = zero                    # edge i−1: e, l, 1/l
+    em = zero                    # edge i−1: e, l, 1/l, t
     lm = 0.0
     ilm = 0.0
-    ea = zero                    # closed: edges n−2 and n−1, formed first
-    la = 0.0
-    ila = 0.0
-    eb = zero
-    lb = 0.0
-    ilb = 0.0
+    tm = zero
+    cp = 0.0                     # factorisation: cp_{j−1}, a_j, z_{j−1}
+    a = 0.0
+    z = 0.0
+    y = 0.0                      # forward substitution
+    a0 = 0.0
+    d0 = 0.0
+    gam = 0.0
+    d_last = 0.0
+    c_last = 0.0
     if ti.static(closed):
-        ea, la, ila = _edge_lean(wv, ws, b, n - 2, n, closed)
-        eb, lb, ilb = _edge_lean(wv, ws, b, n - 1, n, closed)
+        ea, la, ila, _ta = _edge_lean(wv, ws, b, n - 2, n, closed)
+        eb, lb, ilb, tb = _edge_lean(wv, ws, b, n - 1, n, closed)
+        _e0, _l0, _il0, t0 = _edge_lean(wv, ws, b, 0, n, closed)
+        _e1, _l1, _il1, t1 = _edge_lean(wv, ws, b, 1, n, closed)
         _g0, gl1 = _vertex_grads_from(ws, par, b, n - 1, ea, eb, la, lb, ila, ilb)
         pp1 = gl1
-        em, lm, ilm = eb, lb, ilb
+        em, lm, ilm, tm = eb, lb, ilb, tb
+        d_last, c_last = row_t(wv, par, b, ne - 1, tb, t0, n, closed, feats)      # a_0 = c_{n−1}
+        a0 = c_last
+        d0, _c0 = row_t(wv, par, b, 0, t0, t1, n, closed, feats)
+        gam = -d0
+        a = a0
     for i in range(n):
         e1 = zero
         l1 = 0.0
         il1 = 0.0
+        t1 = zero
         if ti.static(closed):
-            if i < n - 2:
-                e1, l1, il1 = _edge_lean(wv, ws, b, i, n, closed)
-            elif i == n - 2:
-                e1, l1, il1 = ea, la, ila
+            if i >= 2 and i < n - 2:
+                e1, l1, il1, t1 = _edge_lean(wv, ws, b, i, n, closed)
             else:
-                e1, l1, il1 = eb, lb, ilb
+                e1, l1, il1, t1 = _edge_back(wv, ws, b, i, n, closed)
         else:
             if i < n - 1:
-                e1, l1, il1 = _edge_lean(wv, ws, b, i, n, closed)
+                e1, l1, il1, t1 = _edge_lean(wv, ws, b, i, n, closed)
         km, kw = twist_rates_lean(ws, par, b, i, n, closed, feats)
         ws[b, i, L.S_KM] = km
         ws[b, i, L.S_KW] = kw
@@ -400,11 +429,30 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
         if i == 0:
             first0 = g0
         else:
+            j = i - 1            # row j of the tension matrix (closed: not the last)
+            d, c = row_t(wv, par, b, j, tm, t1, n, closed, feats)
+            aj = a
+            u = 0.0
+            if ti.static(closed):
+                if j == 0:
+                    d = d0 - gam
+                    aj = 0.0
+                    u = gam
+            im = 1.0 / (d - aj * cp)
+            ws[b, j, L.S_TA] = aj
+            ws[b, j, L.S_TIM] = im
+            cp = c * im
+            ws[b, j, L.S_CP] = cp
+            if ti.static(closed):
+                z = (u - aj * z) * im
+                ws[b, j, L.S_Z] = z
+            a = c
             q = _node_force_from(wv, par, b, i - 1, n, p1, g0, pp1, p0, closed, feats)
             if i == 1:
                 q0 = q
             elif ti.static(not (feats & L.F_CONTACT)):    # (contact adds to q first)
                 _tension_rhs_from(wv, ws, par, b, i - 2, n, qp, q, closed, feats)
+                y = _forward(ws, b, i - 2, y)
             qp = q
             pp1 = p1
         p0 = g0
@@ -412,11 +460,28 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
         em = e1
         lm = l1
         ilm = il1
+        tm = t1
     q = _node_force_from(wv, par, b, n - 1, n, p1, first0, pp1, p0, closed, feats)
+    if ti.static(closed):        # the last row, then z's back substitution (`factor_lean`)
+        d = d_last - a0 * c_last / gam
+        im = 1.0 / (d - a * cp)
+        ws[b, ne - 1, L.S_TA] = a
+        ws[b, ne - 1, L.S_TIM] = im
+        ws[b, ne - 1, L.S_CP] = 0.0
+        z = (c_last - a * z) * im
+        ws[b, ne - 1, L.S_Z] = z
+        for k in range(1, ne):
+            jj = ne - 1 - k
+            z = ws[b, jj, L.S_Z] - ws[b, jj, L.S_CP] * z
+            ws[b, jj, L.S_Z] = z
+        par[b, L.P_TA0G] = a0 / gam
+        par[b, L.P_TDEN] = 1.0 + ws[b, 0, L.S_Z] + a0 / gam * ws[b, ne - 1, L.S_Z]
     if ti.static(not (feats & L.F_CONTACT)):
         _tension_rhs_from(wv, ws, par, b, n - 2, n, qp, q, closed, feats)
+        y = _forward(ws, b, n - 2, y)
         if ti.static(closed):
             _tension_rhs_from(wv, ws, par, b, n - 1, n, q, q0, closed, feats)
+            y = _forward(ws, b, n - 1, y)
 
 
 @ti.func
@@ -533,8 +598,9 @@ def tension_and_acceleration_lean(wv: ti.template(), ws: ti.template(), par: ti.
             _tension_rhs_lean(wv, ws, par, b, j, n, closed, feats)
     if ti.static(serial):
         for b in range(b0, b1):
-            # the solve's closed-rod correction applied here, tension and tangent of edge i−1 carried
-            fac = solve_lean(ws, par, b, n, closed, False)
+            # factored (and, without contact, forward-substituted) in `_elastic_rod_serial`; the
+            # solve's closed-rod correction applied here, tension and tangent of edge i−1 carried
+            fac = solve_lean(ws, par, b, n, closed, False, ti.static(bool(feats & L.F_CONTACT)))
             solm = 0.0
             tm = ti.Vector([0.0, 0.0, 0.0])
             if ti.static(closed):
@@ -564,12 +630,10 @@ def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
     without the geometric twist rate (see `elastic_forces_lean`).
     Overdamped: V_KX = ẋ from the forces at V_XS, S_WS (V_VS is unused).
     `serial`: the caller's loop around this is serial (see above)."""
-    if ti.static(serial):             # the edges in the elastic sweep, then the factorisation
+    if ti.static(serial):             # the edges and the factorisation in the elastic sweep
         for b in range(b0, b1):
             par[b, L.P_IH] = 1.0 / par[b, L.P_H]
         elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
-        for b in range(b0, b1):
-            factor_lean(wv, ws, par, b, n, closed, feats)
     else:
         compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
         elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats)
