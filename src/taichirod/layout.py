@@ -41,7 +41,7 @@ V_V2 = 14    # stage-2 velocity (projected)
 V_B = 15     # right-hand side → solution of the banded velocity solve
 V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
 V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
-V_E = 18     # edge vector e_j (lean evaluation)
+V_E = 18     # (unused: the lean evaluation forms the edge vectors e_j again from V_XS)
 V_F = 19     # total node force q + tension forces (F_ENDS: the reactions of held nodes)
 NV = 20
 

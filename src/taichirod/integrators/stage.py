@@ -543,13 +543,22 @@ def _tension_rhs_from(wv: ti.template(), ws: ti.template(), par: ti.template(), 
 @ti.func
 def _node_accel_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
                      feats: ti.template()):
-    solm = 0.0
-    tm = ti.Vector([0.0, 0.0, 0.0])
+    """Node i's total force and rate (the parallel path's; as it always was)."""
+    ne = n if ti.static(closed) else n - 1
+    ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
+    f = wv[b, i, L.V_Q]
+    if ti.static(closed) or i < ne:
+        f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
     if ti.static(closed) or i > 0:
         im = _nb(i, n, -1, closed)
-        solm = ws[b, im, L.S_SOL]
-        tm = wv[b, im, L.V_T]
-    _node_accel_from(wv, ws, par, b, i, n, ws[b, i, L.S_SOL], wv[b, i, L.V_T], solm, tm, closed, feats)
+        f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+    if ti.static(feats & L.F_ENDS):
+        wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
+    if ti.static(feats & L.F_OVERDAMPED):
+        wv[b, i, L.V_KX] = mobility(wv, par, b, i, n, f, closed, feats)
+    else:
+        wv[b, i, L.V_KV] = f * inv_mass_held(par, b, i, n, closed, feats)
+        wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
 
 
 @ti.func
