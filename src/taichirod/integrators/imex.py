@@ -582,7 +582,7 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 @ti.func
 def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
                   ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
-                  closed: ti.template(), feats: ti.template()):
+                  closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
     """Stage s of the attempt (s = 0: at yₙ, s = 1: at Y2): f there, E = f − I,
     the next stage's base Y*, and its implicit solve:
       s = 0:  Y* = yₙ + γdt E(yₙ)                                   → Y2,
@@ -592,15 +592,15 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     stage (`geometric_twist`), so the explicit twist rate left is the dilution −rω.
     Thermal runs (F_THERMAL) take the one-stage scheme of `thermal_stage` instead."""
     if ti.static(feats & L.F_THERMAL):
-        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, closed, feats)
+        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, closed, feats, serial)
     else:
-        ars_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats)
+        ars_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial)
 
 
 @ti.func
 def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
                   ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, closed: ti.template(),
-                  feats: ti.template()):
+                  feats: ti.template(), serial: ti.template() = False):
     """The thermal step (F_THERMAL): explicit Euler for E (with the step's noise
     and the Fixman force in it), the trapezoidal rule for the linear implicit
     part I, one evaluation per step:
@@ -612,7 +612,7 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     each however large dt·λ is; an L-stable stage would under-sample them by
     ~2/(λdt). Weak order 1 in the explicit part."""
     n = x.shape[1]
-    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats)
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):         # I_ω(yₙ) (and the random twist), before S_WS, S_MS change
         if ti.static(feats & L.F_OVERDAMPED):
@@ -642,13 +642,13 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 @ti.func
 def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
               ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
-              closed: ti.template(), feats: ti.template()):
+              closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
     """`attempt_stage` of ARS(2,2,2)."""
     n = x.shape[1]
     for b, i in ti.ndrange((b0, b1), n):
         if s == 1:
             ws[b, i, L.S_M2] = ws[b, i, L.S_MS]
-    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats)
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)   # serial: `stage.evaluate_stage_lean`
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
     if ti.static(feats & L.F_OVERDAMPED):
         for b, i in ti.ndrange((b0, b1), n):     # I_ω(Y2), before the loop below overwrites S_WS
@@ -902,7 +902,7 @@ def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.
         if ti.static(feats & L.F_THERMAL):
             nst = 1
         for s in range(nst):
-            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats)
+            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats, True)
         error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed, feats)
         finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, feats)
         k += 1
