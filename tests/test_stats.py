@@ -363,3 +363,17 @@ def test_plot_stats_refuses_bad_input_in_one_line(tmp_path, capsys, chains):
     code, printed, err = call(capsys, ["plot", str(bare), "--stats"])
     assert code == 2 and len(err.splitlines()) == 1 and "--stats" in err and "no <name>.pvd" in err, err
     assert list(bare.iterdir()) == [bare / "diagnostics.csv"]
+
+
+def test_discrete_force_extension_limits():
+    """The transfer-matrix ⟨z⟩ of the discrete chain under an end force: the
+    linear response f⟨R²⟩/(3kT) at small force (1e-4), converged quadrature
+    (1e-8), ⟨z⟩ < L and → L at large force."""
+    n, h, a = 15, 2.0 / 15, 1.0
+    r2 = stats.discrete_R2(n, h, stats.discrete_joint_cos(a, h))
+    z = stats.discrete_force_extension(n, h, a, 0.01)
+    assert abs(z / (0.01 * r2 / 3.0) - 1.0) < 1e-4
+    fine = stats.discrete_force_extension(n, h, a, 1.0, n_theta=240, n_psi=384)
+    assert abs(stats.discrete_force_extension(n, h, a, 1.0) / fine - 1.0) < 1e-8
+    zs = [stats.discrete_force_extension(n, h, a, f) for f in (0.1, 1.0, 10.0, 100.0)]
+    assert all(np.diff(zs) > 0) and zs[-1] < n * h and zs[-1] > 0.95 * n * h

@@ -455,3 +455,41 @@ def marko_siggia_extension(f, Lp, kT):
     q = np.clip(q - g(q) / dq, np.exp(lo), np.exp(hi))
     z = np.where(phi == 0, 0.0, 1 - q)
     return float(z) if z.ndim == 0 else z
+
+
+def discrete_force_extension(n_edges: int, h: float, A_over_kT: float, f_over_kT: float,
+                             n_theta: int = 160, n_psi: int = 256) -> float:
+    """⟨z⟩ = ⟨Σ_i h t_i·ẑ⟩ of the discrete chain (stiff ensemble) with one end
+    held and the force f ẑ on the other: edge directions t_1..t_n with the
+    weight exp(a Σ cos θ_i − β Σ_joints (1 − c)/(1 + c)), a = f h/kT,
+    β = 2A/(h kT), c = t_i·t_{i+1} (the joint energy (A/2h)|κb|², |κb|² = 4 tan²(φ/2)).
+
+    Transfer matrix in u = cos θ (Gauss–Legendre, `n_theta` points): the force
+    weight depends on θ only, so the joint kernel enters through its average
+    over the relative azimuth ψ (trapezoid, `n_psi` points). ⟨z⟩ = h ∂ln Z/∂a
+    by a central difference. Exact for the discrete model up to the quadrature
+    (checked against the linear response f⟨R²⟩/(3kT) and f → ∞)."""
+    n, h, beta = int(n_edges), float(h), 2.0 * float(A_over_kT) / float(h)
+    if n < 1 or not (h > 0 and A_over_kT > 0):
+        raise ValueError(f"discrete_force_extension: expected n_edges >= 1, h > 0, A/kT > 0, got {n}, {h}, {A_over_kT}")
+    u, w = np.polynomial.legendre.leggauss(n_theta)
+    s = np.sqrt(1.0 - u * u)
+    psi = 2.0 * math.pi * np.arange(n_psi) / n_psi
+    c = u[:, None, None] * u[None, :, None] + s[:, None, None] * s[None, :, None] * np.cos(psi)[None, None, :]
+    c = np.clip(c, -1.0 + 1e-15, 1.0)
+    k0 = np.exp(-beta * (1.0 - c) / (1.0 + c)).mean(axis=2)      # ∝ ∫ dψ, constant factors drop out
+
+    def log_z(a):
+        g = np.exp(a * (u - 1.0))                                 # e^{a cos θ} scaled by e^{−a}: no overflow
+        v = g * w
+        lz = 0.0
+        for _ in range(n - 1):
+            v = g * (k0 @ v) * w
+            m = v.max()
+            lz += math.log(m)
+            v = v / m
+        return lz + math.log(v.sum()) + n * a
+
+    a = float(f_over_kT) * h
+    da = 1e-4 * max(1.0, abs(a))
+    return h * (log_z(a + da) - log_z(a - da)) / (2.0 * da)
