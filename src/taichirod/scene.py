@@ -111,8 +111,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kT": Key("float", 0.0, "thermal energy in the scene's energy unit (C = 1: the bending persistence length is "
                   "Lp = A/kT = 1/(Γ·kT)); 0: no noise. Needs the implicit integrator with a fixed run.dt",
                   _nonneg, ">= 0"),
-        "seed": Key("int", 0, "seed of the noise: the same seed gives a bit-identical run (rod k of an ensemble "
-                    "draws stream k)", lambda v: 0 <= v < 2 ** 52, "in [0, 2⁵²)"),
+        "seed": Key("int", 0, "seed of the noise: the same seed gives a bit-identical run (the k-th copy of a scene "
+                    "in an ensemble draws stream k)", lambda v: 0 <= v < 2 ** 52, "in [0, 2⁵²)"),
         "fixman": Key("bool", True, "add the Fixman potential (kT/2)·ln det G, so that the rigid edges sample a "
                       "stiff filament's Boltzmann distribution in its bending angles (false: the rigid-rod "
                       "ensemble, with the extra metric factor √det G)"),

@@ -143,6 +143,20 @@ def batch_features(scenes) -> int:
     return f
 
 
+def noise_streams(scenes) -> np.ndarray:
+    """The noise stream of each rod of a batch: k for the k-th copy of the same
+    scene (so identical rods of an ensemble get their own noise), 0 for the
+    first, so a scene draws the same noise alone, as rod 0 of an ensemble, or
+    as a case batched in a sweep."""
+    seen: dict[str, int] = {}
+    out = np.zeros(len(scenes))
+    for b, sc in enumerate(scenes):
+        key = repr(sorted(sc.as_dict().items()))
+        out[b] = seen.get(key, 0)
+        seen[key] = out[b] + 1
+    return out
+
+
 def _check_batch(scenes) -> None:
     from .errors import UserError
 
@@ -185,7 +199,7 @@ class Simulation:
         self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
         self._par_cache = None
         par = np.stack([rod_parameters(sc) for sc in self.scenes])
-        par[:, L.P_STREAM] = np.arange(self.B)      # every rod of a batch draws its own noise stream
+        par[:, L.P_STREAM] = noise_streams(self.scenes)
         if self.implicit and not any(adaptive(sc) for sc in self.scenes):
             par[:, L.P_DT] = par[:, L.P_DT_MAX] = par[:, L.P_DT_USE] = self._dt   # fixed: the rods' smallest step
         self._set_par(par)
