@@ -225,3 +225,28 @@ def test_twist_variance_of_an_open_rod():
     want, _ = stats.twist_variance_open(n, sc.h, kT)
     assert abs(m / want - 1.0) < 0.03, (m, se, want)
     assert se < 0.02 * want
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("force", [1.0, 3.0])
+def test_force_extension_of_a_tethered_rod(force):
+    """A rod pinned at s = 0 and pulled at its free end by f ẑ (f·Lp/kT = 1, 3;
+    L = Lp, N = 8): the mean extension against the exact discrete chain
+    (`stats.discrete_force_extension`, a transfer matrix) within 10 %
+    (16 rods over 195 time units; sampling error ≈ 3 %; at f·Lp/kT = 0.3 it
+    is 11 %, too coarse for a test of this length)."""
+    n = 8
+    sc = _scene(nodes=n, length=1.0, kT=1.0, dt=5e-5, thermal={"seed": 5},
+                ends={"start": "pinned", "end_force": [0.0, 0.0, force]})
+    ens = tr.Ensemble([sc] * 16)
+    ens.advance_to(5.0)
+    t, z = 5.0, []
+    while t < 200.0:
+        t += 0.1
+        ens.advance_to(t)
+        x = ens.x.to_numpy()
+        z.append(np.mean(x[:, -1, 2] - x[:, 0, 2]))
+    m, se = stats.block_mean(np.asarray(z))
+    exact = stats.discrete_force_extension(n - 1, sc.h, 1.0, force)
+    assert abs(m / exact - 1.0) < 0.1, (m, se, exact)
+    assert se < 0.05 * exact
