@@ -42,10 +42,16 @@ def _sample(ens, t_eq, t_end, every):
     return out
 
 
-def _mass(n, h):
+def _energies(snaps, n, h):
+    """(series, degrees of freedom) of the kinetic (3N − (N − 1): the edges are
+    the constraints), spin (N − 1 edges) and twist (N − 2 interior vertices;
+    ω held at the free ends) energies of an open rod's snapshots."""
     mu = np.full(n, h)
     mu[0] = mu[-1] = 0.5 * h
-    return mu
+    ke = np.array([0.5 * np.sum(mu * np.sum(s["v"] ** 2, 1)) for s in snaps])
+    sp = np.array([0.5 * h * np.sum(s["spin"][:n - 1] ** 2) for s in snaps])
+    tw = np.array([0.5 * h * np.sum(s["omega"][1:-1] ** 2) for s in snaps])
+    return ((ke, 2 * n + 1), (sp, n - 1), (tw, n - 2))
 
 
 def test_same_seed_same_run_and_every_rod_its_own_stream():
@@ -106,14 +112,8 @@ def test_equipartition_inertial():
     within 4 standard errors (≈ 3–6 %) at dt·ω_max ≈ 0.02 (2 % in the slow set)."""
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
-    ens = tr.Ensemble([sc] * 4)
-    snaps = _sample(ens, 2.0, 60.0, 0.1)
-    h = sc.h
-    mu = _mass(n, h)
-    ke = np.array([0.5 * np.sum(mu * np.sum(s["v"] ** 2, 1)) for s in snaps])
-    sp = np.array([0.5 * h * np.sum(s["spin"][:n - 1] ** 2) for s in snaps])
-    tw = np.array([0.5 * h * np.sum(s["omega"][1:-1] ** 2) for s in snaps])
-    for series, dof in ((ke, 2 * n + 1), (sp, n - 1), (tw, n - 2)):
+    snaps = _sample(tr.Ensemble([sc] * 4), 2.0, 60.0, 0.1)
+    for series, dof in _energies(snaps, n, sc.h):
         m, se = stats.block_mean(series)
         want = dof * kT / 2
         assert abs(m - want) < 4 * se + 0.005 * want, (m, se, want)
@@ -171,14 +171,8 @@ def test_equipartition_to_two_percent():
     time units: kinetic, spin and twist energies within 2 %."""
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
-    ens = tr.Ensemble([sc] * 8)
-    snaps = _sample(ens, 2.0, 200.0, 0.1)
-    h = sc.h
-    mu = _mass(n, h)
-    ke = np.array([0.5 * np.sum(mu * np.sum(s["v"] ** 2, 1)) for s in snaps])
-    sp = np.array([0.5 * h * np.sum(s["spin"][:n - 1] ** 2) for s in snaps])
-    tw = np.array([0.5 * h * np.sum(s["omega"][1:-1] ** 2) for s in snaps])
-    for series, dof in ((ke, 2 * n + 1), (sp, n - 1), (tw, n - 2)):
+    snaps = _sample(tr.Ensemble([sc] * 8), 2.0, 200.0, 0.1)
+    for series, dof in _energies(snaps, n, sc.h):
         m, se = stats.block_mean(series)
         want = dof * kT / 2
         assert abs(m / want - 1.0) < 0.02, (m, se, want)

@@ -508,19 +508,8 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
 @ti.func
 def _tension_rhs_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, j, n, closed: ti.template(),
                       feats: ti.template()):
-    """`_tension_rhs_from` with q loaded here (kept as it was: bit-for-bit the parallel path's)."""
-    r = par[b, L.P_R]
-    jp = _nb(j, n, 1, closed)
-    t = wv[b, j, L.V_T]
-    dq = (mobility(wv, par, b, jp, n, wv[b, jp, L.V_Q], closed, feats)
-          - mobility(wv, par, b, j, n, wv[b, j, L.V_Q], closed, feats))
-    if ti.static(feats & L.F_OVERDAMPED):
-        ws[b, j, L.S_RHS] = r * par[b, L.P_H] - t.dot(dq)
-    else:
-        de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
-        dperp = de - de.dot(t) * t
-        g = r * r * par[b, L.P_H] - dperp.dot(dperp) * ws[b, j, L.S_IL]
-        ws[b, j, L.S_RHS] = g - t.dot(dq)
+    """`_tension_rhs_from` with q loaded here."""
+    _tension_rhs_from(wv, ws, par, b, j, n, wv[b, j, L.V_Q], wv[b, _nb(j, n, 1, closed), L.V_Q], closed, feats)
 
 
 @ti.func
