@@ -138,6 +138,59 @@ def test_bending_angles_sample_the_stiff_chain():
     assert abs((1.0 - m) - exact) < 4 * se + 0.01 * exact, (1.0 - m, se, exact)
 
 
+def _log_det_gram(x, closed, h):
+    """ln det G of the constraint Gram matrix with inverse node weights 1/μ_i
+    (μ = h, h/2 at an open rod's end nodes), from positions (NumPy)."""
+    n = len(x)
+    e = (np.roll(x, -1, 0) - x) if closed else np.diff(x, axis=0)
+    t = e / np.linalg.norm(e, axis=1)[:, None]
+    iw = np.full(n, 1.0 / h)
+    if not closed:
+        iw[0] = iw[-1] = 2.0 / h
+    ne = len(t)
+    g = np.zeros((ne, ne))
+    for j in range(ne):
+        jp = (j + 1) % n
+        g[j, j] = iw[j] + iw[jp]
+        if closed or j < ne - 1:
+            k = (j + 1) % ne
+            g[j, k] = g[k, j] = -iw[jp] * t[j].dot(t[k])
+    return np.linalg.slogdet(g)[1]
+
+
+@pytest.mark.parametrize("topology", ["open", "closed"])
+def test_fixman_force_is_minus_the_gradient_of_half_kT_ln_det_G(topology):
+    """The kernel's Fixman force (fixman = true minus false, same state, no
+    noise drawn) against central differences of (kT/2)·ln det G: 1e-6
+    relative, on a random bent configuration (open and closed, the ring
+    through the Woodbury correction)."""
+    kT, n = 0.7, 12
+    closed = topology == "closed"
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 2 * math.pi, n, endpoint=not closed)
+    x = np.stack([np.cos(s), np.sin(s), 0.3 * np.sin(2 * s)], 1) + 0.05 * rng.standard_normal((n, 3))
+    q = {}
+    for fix in (True, False):
+        sc = _scene(nodes=n, length=2 * math.pi, kT=kT, model="overdamped", topology=topology,
+                    thermal={"fixman": fix}, twist={"total": 0.0} if closed else {})
+        sim = tr.Simulation(sc)
+        sim.set_state(x=x, project=True)
+        sim._evaluate()
+        q[fix] = sim.wv.to_numpy()[0, :, tr.layout.V_Q]
+        xs = sim.x.to_numpy()[0]
+    force = q[True] - q[False]
+    num = np.zeros_like(xs)
+    eps = 1e-6
+    for i in range(n):
+        for c in range(3):
+            xp, xm = xs.copy(), xs.copy()
+            xp[i, c] += eps
+            xm[i, c] -= eps
+            num[i, c] = -0.5 * kT * (_log_det_gram(xp, closed, sc.h) - _log_det_gram(xm, closed, sc.h)) / (2 * eps)
+    assert np.abs(force).max() > 1e-3
+    assert np.abs(force - num).max() < 1e-6 * np.abs(num).max() + 1e-9, np.abs(force - num).max()
+
+
 def test_thermal_input_errors():
     with pytest.raises(SceneError, match="run.dt"):
         _scene(run={"dt": "auto"})
