@@ -54,6 +54,16 @@ def _energies(snaps, n, h):
     return ((ke, 2 * n + 1), (sp, n - 1), (tw, n - 2))
 
 
+def _joint_cos(snaps):
+    """⟨cos φ⟩ over the joints of each snapshot."""
+    out = []
+    for s in snaps:
+        e = np.diff(s["x"], axis=0)
+        t = e / np.linalg.norm(e, axis=1)[:, None]
+        out.append(np.mean(np.sum(t[:-1] * t[1:], 1)))
+    return np.asarray(out)
+
+
 def test_same_seed_same_run_and_every_rod_its_own_stream():
     sc = _scene(nodes=12, length=1.0, kT=0.05, dt=1e-3)
     a, b = tr.Simulation(sc), tr.Simulation(sc)
@@ -127,13 +137,7 @@ def test_bending_angles_sample_the_stiff_chain():
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
     ens = tr.Ensemble([sc] * 4)
-    snaps = _sample(ens, 5.0, 40.0, 0.1)
-    cos = []
-    for s in snaps:
-        e = np.diff(s["x"], axis=0)
-        t = e / np.linalg.norm(e, axis=1)[:, None]
-        cos.append(np.mean(np.sum(t[:-1] * t[1:], 1)))
-    m, se = stats.block_mean(np.asarray(cos))
+    m, se = stats.block_mean(_joint_cos(_sample(ens, 5.0, 40.0, 0.1)))
     exact = 1.0 - stats.discrete_joint_cos(1.0 / kT, sc.h)
     assert abs((1.0 - m) - exact) < 4 * se + 0.01 * exact, (1.0 - m, se, exact)
 
@@ -207,15 +211,6 @@ def test_thermal_input_errors():
 
 
 # -- the precise statistics (slow set) ---------------------------------------------
-
-
-def _joint_cos(snaps):
-    out = []
-    for s in snaps:
-        e = np.diff(s["x"], axis=0)
-        t = e / np.linalg.norm(e, axis=1)[:, None]
-        out.append(np.mean(np.sum(t[:-1] * t[1:], 1)))
-    return np.asarray(out)
 
 
 @pytest.mark.slow

@@ -34,7 +34,7 @@ Woodbury correction of the two corner entries.
 import taichi as ti
 
 from . import layout as L
-from .tridiagonal import inv_mass_held, node_mass, node_tangent
+from .tridiagonal import inv_mass_held, node_mass, node_tangent, wrap
 
 _TWO_M53 = 1.0 / 9007199254740992.0      # 2⁻⁵³
 
@@ -101,10 +101,7 @@ def draw_noise(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1,
 @ti.func
 def _c(wv: ti.template(), b, v, n, closed: ti.template()):
     """c_v = t_{v−1}·t_v at vertex v."""
-    vm = v - 1
-    if ti.static(closed):
-        if vm < 0:
-            vm += n
+    vm = wrap(v - 1, n, closed)
     return wv[b, vm, L.V_T].dot(wv[b, v, L.V_T])
 
 
@@ -116,10 +113,7 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
     kt = par[b, L.P_KT]
     # G without a closed rod's corners: diagonal a_j = iw_j + iw_{j+1}, b_j = G_{j,j+1} = −iw_{j+1} c_{j+1}
     for j in range(ne):
-        jp = j + 1
-        if ti.static(closed):
-            if jp == n:
-                jp = 0
+        jp = wrap(j + 1, n, closed)
         a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
         d = a
         if j > 0:
@@ -128,10 +122,7 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
         ws[b, j, L.S_FA] = d
     for k in range(ne):
         j = ne - 1 - k
-        jp = j + 1
-        if ti.static(closed):
-            if jp == n:
-                jp = 0
+        jp = wrap(j + 1, n, closed)
         a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
         e = a
         if j < ne - 1:
@@ -216,17 +207,11 @@ def thermal_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
         t = wv[b, j, L.V_T]
         g = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(closed) or j > 0:
-            jm = j - 1
-            if ti.static(closed):
-                if jm < 0:
-                    jm += n
+            jm = wrap(j - 1, n, closed)
             tm = wv[b, jm, L.V_T]
             g += ws[b, j, L.S_FW] * (tm - tm.dot(t) * t)
         if ti.static(closed) or j < ne - 1:
-            jp = j + 1
-            if ti.static(closed):
-                if jp == n:
-                    jp = 0
+            jp = wrap(j + 1, n, closed)
             tp = wv[b, jp, L.V_T]
             g += ws[b, jp, L.S_FW] * (tp - tp.dot(t) * t)
         wv[b, j, L.V_FXE] = g / ws[b, j, L.S_L]
@@ -240,10 +225,7 @@ def thermal_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
         if ti.static(closed) or i < ne:
             f += wv[b, i, L.V_FXE]
         if ti.static(closed) or i > 0:
-            im = i - 1
-            if ti.static(closed):
-                if im < 0:
-                    im += n
+            im = wrap(i - 1, n, closed)
             f -= wv[b, im, L.V_FXE]
         wv[b, i, L.V_Q] += f
 
@@ -254,9 +236,6 @@ def dminus_noise(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.temp
     spin (0 at an open rod's end vertices, where ω is held)."""
     r = 0.0
     if ti.static(closed) or (i > 0 and i < n - 1):
-        im = i - 1
-        if ti.static(closed):
-            if im < 0:
-                im += n
+        im = wrap(i - 1, n, closed)
         r = (ws[b, i, L.S_NZ] - ws[b, im, L.S_NZ]) / par[b, L.P_H]
     return r

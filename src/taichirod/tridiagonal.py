@@ -121,6 +121,18 @@ def constraint_force(wv: ti.template(), ws: ti.template(), b, i, n, closed: ti.t
 
 
 @ti.func
+def wrap(i, n, closed: ti.template()):
+    """Index i (at most one step outside 0..n−1) wrapped around a closed rod."""
+    j = i
+    if ti.static(closed):
+        if j < 0:
+            j += n
+        elif j >= n:
+            j -= n
+    return j
+
+
+@ti.func
 def _next(j, ne, closed: ti.template()):
     k = j + 1
     if ti.static(closed):
