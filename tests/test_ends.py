@@ -124,6 +124,80 @@ def test_clamped_free_column_buckles_above_the_euler_load_and_not_below():
     assert abs(rich - 1.0) < 1e-2
 
 
+def greenhill_moment(tension, length=1.0, bend=1.0):
+    """Greenhill's critical twisting moment of a straight rod under tension T
+    with moment-free hinged ends (Greenhill 1883, Proc. Inst. Mech. Eng. 34,
+    182; Timoshenko & Gere, Theory of Elastic Stability, the shaft under torque
+    and thrust P = −T): (M/2A)² − T/A = (π/L)²."""
+    return 2.0 * bend * math.sqrt((math.pi / length) ** 2 + tension / bend)
+
+
+def _greenhill_rate(tension, frac, n, t0=2.0, t1=6.0):
+    """Growth rate of a small lateral deflection of a straight rod pinned at
+    s = 0 and pulled by a dead load T along its axis at the free end s = L, with
+    the twisting moment M = frac·M_c about the tangent at both ends (overdamped,
+    adaptive step): the least-squares slope of ln‖lateral deflection‖ over
+    [t0, t1], from a uniform twist ω = M/C and a 1e-4 sine deflection.
+
+    Linearised about the straight rod (w = x + iy lateral, z along the rod), the
+    free end's lateral force is 0, so the shear force is 0 everywhere and the
+    moment balance is A w‴ − iM w″ − T w′ = 0 with w″ = 0 at both ends (no
+    bending moment: the ends' moment M t lies along the tangent) and w(0) = 0.
+    u = w′ = c e^{iκ₁s} + d e^{iκ₂s}, Aκ² − Mκ + T = 0, so u′(0) = u′(L) = 0 needs
+    e^{i(κ₁−κ₂)L} = 1, (κ₁ − κ₂)L = √(M² − 4AT)L/A = 2π: Greenhill's hinged
+    criterion, the first neutral mode at M_c."""
+    m = frac * greenhill_moment(tension)
+    sc = _open(n, model={"dynamics": "overdamped"}, rod={"perturbation": 0.0, "perturbation_shape": "none"},
+               twist={"total": m / (2.0 * math.pi)},
+               ends={"start": "pinned", "start_moment": m, "end_moment": m, "end_force": [tension, 0.0, 0.0]},
+               run={"t_end": t1, "output_interval": 0.5})
+    sim = tr.Simulation(sc)
+    x = sim.snapshot()["x"].copy()
+    s = sc.s0 + sc.h * np.arange(n)
+    x[:, 1:] = 0.0
+    x[:, 1] = 1e-4 * np.sin(math.pi * s)
+    sim.set_state(x=x, project=True)
+    ts = np.linspace(t0, t1, 17)
+    logs = []
+    for t in ts:
+        sim.advance_to(t)
+        logs.append(math.log(math.sqrt(np.sum(sim.snapshot()["x"][:, 1:] ** 2))))
+    return float(np.polyfit(ts, logs, 1)[0])
+
+
+def _greenhill_estimate(tension, n):
+    """M/M_c where the growth rate crosses zero: the root of the parabola
+    through the rates at 0.98, 1.00 and 1.02 M_c (the sweep)."""
+    fr = np.array([0.98, 1.0, 1.02])
+    rates = np.array([_greenhill_rate(tension, f, n) for f in fr])
+    assert rates[0] < 0.0 < rates[2]           # decays below, grows above
+    roots = np.roots(np.polyfit(fr - 1.0, rates, 2)).real + 1.0
+    return float(roots[np.argmin(np.abs(roots - 1.0))]), rates
+
+
+@pytest.mark.parametrize("tension", [1.0, 3.0])
+def test_greenhill_twisted_rod_under_tension_buckles_at_the_critical_moment(tension):
+    # Greenhill: a straight rod under tension T (a dead load, TL²/A = 1 and 3)
+    # and a twisting moment M buckles at M_c = 2A√((π/L)² + T/A) (hinged ends).
+    # Swept over 0.98, 1.00, 1.02 M_c at N = 33, a deflection decays below and
+    # grows above, and the zero of the rate is M_c within 1%.
+    est, rates = _greenhill_estimate(tension, 33)
+    print(f"Greenhill T = {tension}: rates {np.round(rates, 4).tolist()} at 0.98, 1, 1.02 M_c; "
+          f"zero at {est:.5f} M_c (M_c = {greenhill_moment(tension):.5f})")
+    assert abs(est - 1.0) < 1e-2
+
+
+@pytest.mark.slow
+def test_greenhill_threshold_converges_in_h():
+    # The same sweep at N = 33 and 65 (T = 1): both within 1% of M_c, and their
+    # O(h²) extrapolation within 1e-3 (measured 1.00352, 1.00082 → 0.99992).
+    est = {n: _greenhill_estimate(1.0, n)[0] for n in (33, 65)}
+    rich = (4.0 * est[65] - est[33]) / 3.0
+    print(f"Greenhill T = 1: zero at N=33 {est[33]:.5f}, N=65 {est[65]:.5f}, extrapolated {rich:.5f} M_c")
+    assert abs(est[33] - 1.0) < 1e-2 and abs(est[65] - 1.0) < 1e-2
+    assert abs(rich - 1.0) < 1e-3
+
+
 def test_cantilever_reaction_and_tip_deflection():
     # A clamped cantilever (overdamped) with a small transverse tip load F
     # (FL²/A = 0.01) at rest: the clamp's reaction is −F (1e-8, every component) and the tip
