@@ -9,6 +9,12 @@ wall time per simulated time unit of the 8-rod batch.
 
     python benchmarks/bench_thermal.py [--t-end 40] [--dts 1e-3,5e-4,2.5e-4,1.25e-4] [--no-off]
     python benchmarks/bench_thermal.py --overdamped [--t-end 22]
+    python benchmarks/bench_thermal.py --ring [--t-end 20]
+
+--ring: Lk against dt on a noisy closed ring (N = 48, L = 2π, Tw = 1.2,
+kT = 0.05, contact on, inertial and overdamped): the largest |Lk − Lk(0)|
+over the run at every output (0.05 apart), and the variances of Tw and Wr
+over the run (Tw + Wr = Lk exactly, so they must be equal).
 """
 
 import argparse
@@ -51,6 +57,32 @@ def run(dt, fixman, t_end, rods=8, nodes=32, kT=1.0, t_eq=2.0, every=0.1, model=
     return (1 - m) / (1 - c_ex), se / (1 - c_ex), k / want, kse / want, wall, sc.h
 
 
+def ring(dt, t_end, model="inertial", every=0.05):
+    """(max |Lk − Lk0|, Var Tw, Var Wr, min distance / contact diameter, wall s) of a noisy twisted ring;
+    (None, t, None, None, wall) if it blew up by time t."""
+    sc = tr.scene_from_dict({
+        "rod": {"topology": "closed", "nodes": 48, "length": 2 * np.pi, "perturbation": 0.0},
+        "model": {"dynamics": model}, "drag": {"eta1": 2.0, "eta2": 2.0}, "twist": {"total": 1.2},
+        "contact": {"enabled": True}, "thermal": {"kT": 0.05, "seed": 7},
+        "run": {"dt": dt, "t_end": t_end, "output_interval": every}})
+    sim = tr.Simulation(sc)
+    lk0 = sim.diagnostics()["Lk"]
+    sim.advance_to(every)                 # compile outside the timing
+    tw, wr, drift, closest = [], [], 0.0, np.inf
+    t0 = time.perf_counter()
+    for k in range(2, int(round(t_end / every)) + 1):
+        sim.advance_to(k * every)
+        d = sim.diagnostics()
+        if sim.failed or not np.isfinite(d["Tw"]):
+            return None, k * every, None, None, time.perf_counter() - t0     # blew up near t = k·every
+        drift = max(drift, abs(d["Lk"] - lk0))
+        closest = min(closest, d["min_distance"] / (2.0 * sc.contact_radius))
+        tw.append(d["Tw"])
+        wr.append(d["Wr"])
+    wall = time.perf_counter() - t0
+    return drift, float(np.var(tw)), float(np.var(wr)), closest, wall
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--t-end", type=float, default=40.0)
@@ -59,7 +91,21 @@ def main(argv=None):
     ap.add_argument("--overdamped", action="store_true",
                     help="the overdamped model instead: L = 3, N = 16, ζ = 1, kT = 0.01 (Lp = 100, a smooth chain); "
                          "prints λ_max·dt, λ_max = 16A/(ζh⁴)")
+    ap.add_argument("--ring", action="store_true", help="Lk drift and Var(Tw) = Var(Wr) against dt on a noisy ring")
     a = ap.parse_args(argv)
+    if a.ring:
+        print("| model | dt | max \\|Lk − Lk(0)\\| | Var(Tw) | Var(Wr) | closest approach / 2a | wall s |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        t_end = a.t_end if a.t_end != ap.get_default("t_end") else 20.0
+        for model, dts in (("inertial", (8e-4, 4e-4, 2e-4, 1e-4)), ("overdamped", (1e-4, 5e-5, 2.5e-5))):
+            for dt in dts:
+                drift, vt, vw, closest, wall = ring(dt, t_end, model)
+                if drift is None:
+                    print(f"| {model} | {dt:g} | blew up by t = {vt:g} | — | — | — | {wall:.3g} |", flush=True)
+                    continue
+                print(f"| {model} | {dt:g} | {drift:.1e} | {vt:.4g} | {vw:.4g} | {closest:.3f} | {wall:.3g} |",
+                      flush=True)
+        return
     if a.overdamped:
         print("| dt | λ_max·dt | 1 − ⟨cos φ⟩ / exact | wall s per time unit (8 rods) |")
         print("|---:|---:|---:|---:|")

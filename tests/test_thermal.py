@@ -269,26 +269,87 @@ def test_twist_variance_of_an_open_rod():
     assert se < 0.02 * want
 
 
+def _wlc_extension(length, lp, f_over_kT, lmax=60):
+    """⟨z⟩ of the continuum worm-like chain of finite length (free end
+    orientations, one end held, force f ẑ on the other): Z = ⟨0|exp(−L H)|0⟩
+    with H = −∇²/(2Lp) − (f/kT) cos θ in the Legendre basis (m = 0; ⟨l|cos θ|l+1⟩
+    = (l+1)/√((2l+1)(2l+3))), ⟨z⟩ = ∂ln Z/∂(f/kT) by a central difference."""
+    def log_z(phi):
+        ll = np.arange(lmax + 1)
+        off = -phi * (ll[:-1] + 1) / np.sqrt((2 * ll[:-1] + 1) * (2 * ll[:-1] + 3))
+        w, v = np.linalg.eigh(np.diag(ll * (ll + 1) / (2 * lp)) + np.diag(off, 1) + np.diag(off, -1))
+        return math.log(np.sum(v[0] ** 2 * np.exp(-length * (w - w[0])))) - length * w[0]
+    d = 1e-5 * max(1.0, f_over_kT)
+    return (log_z(f_over_kT + d) - log_z(f_over_kT - d)) / (2 * d)
+
+
+def _rod_blocks(y, nblocks=5):
+    """(mean, SE) of per-rod series y (time, rods): each rod's series cut into
+    `nblocks` contiguous blocks; SE = std(block means)/√(blocks), the rods'
+    noise streams being independent."""
+    f = y.shape[0] // nblocks * nblocks
+    b = y[y.shape[0] - f:].reshape(nblocks, f // nblocks, -1).mean(axis=1).ravel()
+    return float(y.mean()), float(b.std(ddof=1) / math.sqrt(b.size))
+
+
+# f·Lp/kT and the number of rods given to each (the low forces lean on the
+# transverse estimator; f = 1 needs the most for the direct one)
+FORCES = {0.1: 6, 0.3: 6, 1.0: 32, 3.0: 6, 10.0: 6}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("force", [1.0, 3.0])
-def test_force_extension_of_a_tethered_rod(force):
-    """A rod pinned at s = 0 and pulled at its free end by f ẑ (f·Lp/kT = 1, 3;
-    L = Lp, N = 8): the mean extension against the exact discrete chain
-    (`stats.discrete_force_extension`, a transfer matrix) within 10 %
-    (16 rods over 195 time units; sampling error ≈ 3 %; at f·Lp/kT = 0.3 it
-    is 11 %, too coarse for a test of this length)."""
-    n = 8
-    sc = _scene(nodes=n, length=1.0, kT=1.0, dt=5e-5, thermal={"seed": 5},
-                ends={"start": "pinned", "end_force": [0.0, 0.0, force]})
-    ens = tr.Ensemble([sc] * 16)
-    ens.advance_to(5.0)
-    t, z = 5.0, []
-    while t < 200.0:
-        t += 0.1
+def test_force_extension_of_a_tethered_rod():
+    """A rod pinned at s = 0 (orientation free) and pulled at its free end by
+    f ẑ, f·Lp/kT = 0.1, 0.3, 1, 3, 10 (L = Lp, N = 8, kT = 1, dt = 5e-5; one
+    ensemble of 56 rods, each its own noise stream, sampled every 0.05 over
+    35 time units after 3), against the exact discrete chain's ⟨z⟩
+    (`stats.discrete_force_extension`, a transfer matrix).
+
+    Two estimators of ⟨z⟩: the direct mean of z = (x_N − x_0)·ẑ, and the
+    transverse one (f/kT)·⟨(Δx² + Δy²)/2⟩. The latter is exact in
+    equilibrium: the bending energy and the sampled measure are invariant
+    under rotations about the pinned node, so ⟨X·∇H⟩ = kT⟨div X⟩ for the
+    field X = Δy·(rotation about x̂) gives f⟨Δy²⟩ = kT⟨z⟩ (the pendulum
+    relation of magnetic tweezers). Its relative spread is ≈ 1 at any force,
+    where z's is ≈ 20 at f·Lp/kT = 0.1, so it resolves the low forces.
+
+    Tolerance: 3 SE + 2 % (the 2 % for the scheme's bias at this dt). The
+    transverse estimator is tested at every force and must have SE < 5 %;
+    the direct one at every force, with SE < 5 % required at f·Lp/kT ≥ 1
+    (at 0.1 and 0.3 its SE is ≈ 100 % and 35 %: a consistency check only).
+    The Marko–Siggia value (an L ≫ Lp interpolation) and the continuum
+    worm-like chain of this length are printed for context."""
+    n, kT, t_eq, t_end, every = 8, 1.0, 3.0, 38.0, 0.05
+    scenes, which = [], []
+    for f, rods in FORCES.items():
+        sc = _scene(nodes=n, length=1.0, kT=kT, dt=5e-5, thermal={"seed": 5},
+                    ends={"start": "pinned", "end_force": [0.0, 0.0, f]})
+        scenes += [sc] * rods
+        which += [f] * rods
+    which = np.asarray(which)
+    ens = tr.Ensemble(scenes)
+    ens.advance_to(t_eq)
+    t, d = t_eq, []
+    while t < t_end - 1e-12:
+        t += every
         ens.advance_to(t)
         x = ens.x.to_numpy()
-        z.append(np.mean(x[:, -1, 2] - x[:, 0, 2]))
-    m, se = stats.block_mean(np.asarray(z))
-    exact = stats.discrete_force_extension(n - 1, sc.h, 1.0, force)
-    assert abs(m / exact - 1.0) < 0.1, (m, se, exact)
-    assert se < 0.05 * exact
+        d.append(x[:, -1] - x[:, 0])
+    d = np.asarray(d)                                   # (time, rod, 3)
+    h = scenes[0].h
+    failures = []
+    for f in FORCES:
+        sel = which == f
+        exact = stats.discrete_force_extension(n - 1, h, 1.0 / kT, f / kT)
+        zm, zse = _rod_blocks(d[:, sel, 2])
+        pm, pse = _rod_blocks(0.5 * (f / kT) * (d[:, sel, 0] ** 2 + d[:, sel, 1] ** 2))
+        r, rse, q, qse = zm / exact, zse / exact, pm / exact, pse / exact
+        print(f"f·Lp/kT = {f:g}: direct {r:.3f} ± {rse:.3f}, transverse {q:.3f} ± {qse:.3f} of the exact "
+              f"discrete ⟨z⟩ = {exact:.4f} ({sel.sum()} rods × {t_end - t_eq:g}); continuum WLC "
+              f"{_wlc_extension(1.0, 1.0 / kT, f / kT):.4f}, Marko–Siggia (L ≫ Lp) "
+              f"{stats.marko_siggia_extension(f, 1.0 / kT, kT):.4f}")
+        if not (abs(q - 1.0) < 3 * qse + 0.02 and qse < 0.05):
+            failures.append(("transverse", f, q, qse))
+        if not abs(r - 1.0) < 3 * rse + 0.02 or (f >= 1.0 and rse >= 0.05):
+            failures.append(("direct", f, r, rse))
+    assert not failures, failures
