@@ -299,7 +299,7 @@ def test_ends_bad_input_names_the_key():
         return str(e.value)
 
     assert "ends.start" in err(rod={"topology": "closed"}, ends={"start": "clamped"})
-    assert "implicit" in err(run={"integrator": "rk4"}, ends={"start": "clamped"})
+    assert "growth.rate" in err(run={"integrator": "rk4"}, growth={"rate": 0.1}, ends={"start": "clamped"})
     assert "ends.start_force" in err(ends={"start": "pinned", "start_force": [1.0, 0.0, 0.0]})
     assert "ends.end_moment" in err(ends={"end": "clamped", "end_moment": 1.0})
     assert "ends.end_turn_time" in err(ends={"end": "clamped", "end_turns": 2.0})

@@ -472,7 +472,7 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
 
 
 def _check_ends(scene: Scene, resolved: dict, bad) -> None:
-    """The rules of [ends]: open rods, the implicit integrator, no growth, and
+    """The rules of [ends]: open rods (either integrator), no growth, and
     each key on the kind of end it applies to."""
     if not scene.has_ends:
         return
@@ -481,9 +481,6 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
     if scene.closed:
         bad(f"ends.{first}", "only applies to an open rod (rod.topology = \"open\")")
         return
-    if scene.run.integrator != "implicit":
-        bad(f"ends.{first}", "expected run.integrator = \"implicit\" for held, loaded or turned ends "
-                             "(the RK4 path is the paper's free-ended scheme)")
     if scene.growth.rate != 0.0:
         bad(f"ends.{first}", "expected growth.rate = 0 with held, loaded or turned ends")
     for w in ("start", "end"):

@@ -338,7 +338,7 @@ class Simulation:
             for _ in range(n):
                 for s in range(4):
                     RK4.stage_parallel(*args, self.cells, self._dt, s, self.closed, self.feats)
-                RK4.finish_parallel(*args, self._dt, self.closed)
+                RK4.finish_parallel(*args, self._dt, self.closed, self.feats)
         elif self.B > 1 or self.arch == "gpu":
             RK4.advance_rods(*args, self.cells, self._dt, n, self.closed, self.feats)
         else:

@@ -10,6 +10,14 @@ with every loop serial (fastest on CPUs for small and medium rods: a parallel
 loop costs ~0.1 ms to launch there); `stage_parallel` + `finish_parallel`
 make one step in five launches with parallel loops over (rod, node) (GPUs,
 very large rods).
+
+Ends ([ends], compiled in only with `layout.F_ENDS`, so the default kernels
+are unchanged): held nodes have inverse mass 0 in the tension solve, the
+acceleration and both projections; the applied end forces are in q; the
+twist keeps ω = ω0 + M/C at a free or pinned end and the clamp's spin Ω on a
+clamped or turned end's edge. Each step uses the clamp's mean spin over the
+step, (Θ(t + dt) − Θ(t))/dt, a constant that RK4 integrates exactly, so the
+turns imposed are exact; the rod time P_T is kept for it.
 """
 
 import taichi as ti
@@ -31,6 +39,16 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
     elif s == 3:
         c = 1.0
     first = s == 0
+    if ti.static(feats & L.F_ENDS):
+        if first:
+            # a turning clamp: its mean spin over the step, (Θ(t + dt) − Θ(t))/dt with
+            # Θ(t) = rate·min(t, t_stop) (as the implicit integrator's `begin_attempt`)
+            for b in range(b0, b1):
+                t = par[b, L.P_T]
+                for k in ti.static(range(2)):
+                    rate = par[b, L.P_DRATE0 + k]
+                    stop = par[b, L.P_DSTOP0 + k]
+                    par[b, L.P_DOM0 + k] = rate * (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, 1e-300)
     load_stage(x, v, omega, spin, wv, ws, b0, b1, n, c * dt, first)
     evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
@@ -42,7 +60,8 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
 
 
 @ti.func
-def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), dt, b0, b1, closed: ti.template()):
+def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), dt, b0, b1, closed: ti.template(),
+               feats: ti.template() = 0):
     n = x.shape[1]
     for b, i in ti.ndrange((b0, b1), n):
         x[b, i] += dt * wv[b, i, L.V_AX]
@@ -51,7 +70,20 @@ def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
         spin[b, i] += dt * ws[b, i, L.S_AM]
     for b in range(b0, b1):
         par[b, L.P_H] *= ti.exp(par[b, L.P_R] * dt)
-    project_state(x, v, omega, wv, ws, par, b0, b1, n, closed)
+    if ti.static(feats & L.F_ENDS and not closed):
+        for b in range(b0, b1):
+            par[b, L.P_T] += dt
+            # the ends' twist as the step held it: ω0 + M/C at a free or pinned end, the clamp's spin
+            # on a clamped or turned end's edge
+            if par[b, L.P_TWC0] > 0.0:
+                spin[b, 0] = par[b, L.P_DOM0]
+            else:
+                omega[b, 0] = par[b, L.P_WEND0]
+            if par[b, L.P_TWC1] > 0.0:
+                spin[b, n - 2] = par[b, L.P_DOM1]
+            else:
+                omega[b, n - 1] = par[b, L.P_WEND1]
+    project_state(x, v, omega, wv, ws, par, b0, b1, n, closed, feats)
 
 
 @ti.kernel
@@ -62,7 +94,7 @@ def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3
     for _ in range(nsteps):
         for s in range(4):
             rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, 0, x.shape[0], closed, feats)
-        rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
+        rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed, feats)
 
 
 @ti.kernel
@@ -74,7 +106,7 @@ def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, 
         for _ in range(nsteps):
             for s in range(4):
                 rk4_stage(x, v, omega, spin, wv, ws, par, cells, dt, s, b, b + 1, closed, feats)
-            rk4_finish(x, v, omega, spin, wv, ws, par, dt, b, b + 1, closed)
+            rk4_finish(x, v, omega, spin, wv, ws, par, dt, b, b + 1, closed, feats)
 
 
 @ti.kernel
@@ -86,5 +118,5 @@ def stage_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3
 
 @ti.kernel
 def finish_parallel(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, dt: ti.f64,
-                    closed: ti.template()):
-    rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed)
+                    closed: ti.template(), feats: ti.template()):
+    rk4_finish(x, v, omega, spin, wv, ws, par, dt, 0, x.shape[0], closed, feats)

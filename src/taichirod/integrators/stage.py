@@ -26,8 +26,8 @@ from .. import contact as C
 from .. import layout as L
 from .. import thermal as TH
 from ..elastic import geometric_twist_rate, vertex_gradients
-from ..tridiagonal import (_inv_mass, constraint_force, factor_lean, inv_mass_held, mobility, node_mass, node_tangent,
-                           row_t, solve_lean, solve_rod)
+from ..tridiagonal import (_inv_mass, constraint_force, factor_lean, free_factor, inv_mass_held, mobility, node_mass,
+                           node_tangent, row_t, solve_lean, solve_rod)
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -59,16 +59,49 @@ def solve_all(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, 
 
 
 @ti.func
-def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
-    """Paper eq. 19: make t_j·(v_{j+1} − v_j) = r h exactly (slot V_VS)."""
+def _inv_mass_free(par: ti.template(), b, i, n, h, closed: ti.template(), feats: ti.template()):
+    """[ends] (F_ENDS): 1/μ_i, 0 at a held node (pinned: the end node; clamped: it and its neighbour)."""
+    return free_factor(par, b, i, n, feats) / node_mass(h, i, n, closed)
+
+
+@ti.func
+def _solve_held(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(),
+                feats: ti.template()):
+    """[ends] (F_ENDS): `solve_all` with the held nodes' inverse masses 0 (the
+    tension matrix of `tridiagonal.factor_lean`; an edge inside a clamp is
+    decoupled). Sets P_IH = 1/h at the stage."""
+    for b in range(b0, b1):
+        par[b, L.P_IH] = 1.0 / stage_h(par, b, cdt)
+        factor_lean(wv, ws, par, b, n, closed, feats & ~L.F_OVERDAMPED)
+        solve_lean(ws, par, b, n, closed)
+
+
+@ti.func
+def _solve_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(),
+                 feats: ti.template()):
+    if ti.static(feats & L.F_ENDS):
+        _solve_held(wv, ws, par, b0, b1, n, cdt, closed, feats)
+    else:
+        solve_all(wv, ws, par, b0, b1, n, cdt, closed)
+
+
+@ti.func
+def project_stage_velocity(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(),
+                           feats: ti.template() = 0):
+    """Paper eq. 19: make t_j·(v_{j+1} − v_j) = r h exactly (slot V_VS).
+    F_ENDS: held nodes do not move."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), ne):
         dv = wv[b, (j + 1) % n, L.V_VS] - wv[b, j, L.V_VS]
         ws[b, j, L.S_RHS] = par[b, L.P_R] * stage_h(par, b, cdt) - wv[b, j, L.V_T].dot(dv)
-    solve_all(wv, ws, par, b0, b1, n, cdt, closed)
+    _solve_stage(wv, ws, par, b0, b1, n, cdt, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
-        wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(h, i, n, closed)
+        if ti.static(feats & L.F_ENDS):
+            wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) * _inv_mass_free(par, b, i, n, h, closed,
+                                                                                         feats)
+        else:
+            wv[b, i, L.V_VS] += constraint_force(wv, ws, b, i, n, closed) / node_mass(h, i, n, closed)
 
 
 @ti.func
@@ -123,12 +156,20 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
             f += drag_and_load(wv, par, b, i, n, node_mass(h, i, n, closed), wv[b, i, L.V_VS], closed, feats)
         else:   # the paper's isotropic drag, exactly as it always was computed
             f -= par[b, L.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, L.V_VS]
+        if ti.static(feats & L.F_ENDS):          # applied end forces (free ends; [ends])
+            if i == 0:
+                f += ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
+            if i == n - 1:
+                f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
         wv[b, i, L.V_Q] = f
 
 
 @ti.func
-def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
-    """Paper eq. 18: t_j·(a_{j+1} − a_j) = (r² + ṙ)h − |ė⊥|²/l (ṙ = 0)."""
+def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(),
+                             feats: ti.template() = 0):
+    """Paper eq. 18: t_j·(a_{j+1} − a_j) = (r² + ṙ)h − |ė⊥|²/l (ṙ = 0).
+    F_ENDS: a held node's inverse mass is 0 (it does not accelerate) and its
+    total force q + tension forces (minus the support's reaction) goes to V_F."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), ne):
         h = stage_h(par, b, cdt)
@@ -138,27 +179,64 @@ def tension_and_acceleration(wv: ti.template(), ws: ti.template(), par: ti.templ
         de = wv[b, jp, L.V_VS] - wv[b, j, L.V_VS]
         dperp = de - de.dot(t) * t
         g = r * r * h - dperp.dot(dperp) / ws[b, j, L.S_L]
-        dq = wv[b, jp, L.V_Q] / node_mass(h, jp, n, closed) - wv[b, j, L.V_Q] / node_mass(h, j, n, closed)
-        ws[b, j, L.S_RHS] = g - t.dot(dq)
-    solve_all(wv, ws, par, b0, b1, n, cdt, closed)
+        if ti.static(feats & L.F_ENDS):
+            dq = (wv[b, jp, L.V_Q] * _inv_mass_free(par, b, jp, n, h, closed, feats)
+                  - wv[b, j, L.V_Q] * _inv_mass_free(par, b, j, n, h, closed, feats))
+            ws[b, j, L.S_RHS] = g - t.dot(dq)
+        else:
+            dq = wv[b, jp, L.V_Q] / node_mass(h, jp, n, closed) - wv[b, j, L.V_Q] / node_mass(h, j, n, closed)
+            ws[b, j, L.S_RHS] = g - t.dot(dq)
+    _solve_stage(wv, ws, par, b0, b1, n, cdt, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         ws[b, i, L.S_TEN] = ws[b, i, L.S_SOL]
-        wv[b, i, L.V_KV] = (wv[b, i, L.V_Q] + constraint_force(wv, ws, b, i, n, closed)) / node_mass(h, i, n, closed)
+        if ti.static(feats & L.F_ENDS):
+            f = wv[b, i, L.V_Q] + constraint_force(wv, ws, b, i, n, closed)
+            wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
+            wv[b, i, L.V_KV] = f * _inv_mass_free(par, b, i, n, h, closed, feats)
+        else:
+            wv[b, i, L.V_KV] = (wv[b, i, L.V_Q] + constraint_force(wv, ws, b, i, n, closed)) / node_mass(h, i, n, closed)
         wv[b, i, L.V_KX] = wv[b, i, L.V_VS]
 
 
 @ti.func
-def twist_rates(ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
+def twist_rates(ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(), feats: ti.template() = 0):
+    """ṁ_j, ω̇_i (ω held at an open rod's end vertices). F_ENDS (open rods): a
+    free or pinned end holds ω = P_WEND (ω0 + M/C); a clamped or turned end's
+    edge spins with its clamp, m = Ω (P_DOM, the clamp's mean spin over the
+    step), so ω̇_1 = (m_1 − Ω_0)/h + κB·Ṫ (mirrored at s = L), and that edge's
+    spin and the end vertex beyond the clamp point do not evolve."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), n):
         h = stage_h(par, b, cdt)
         km = 0.0
-        if ti.static(closed) or j < ne:
+        if ti.static(feats & L.F_ENDS and not closed):
+            tw0 = par[b, L.P_TWC0] > 0.0
+            tw1 = par[b, L.P_TWC1] > 0.0
+            if j < ne:
+                w0 = ws[b, j, L.S_WS]
+                w1 = ws[b, j + 1, L.S_WS]
+                if j == 0 and not tw0:
+                    w0 = par[b, L.P_WEND0]
+                if j + 1 == n - 1 and not tw1:
+                    w1 = par[b, L.P_WEND1]
+                km = (w1 - w0) / h - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
+                if (j == 0 and tw0) or (j == ne - 1 and tw1):
+                    km = 0.0
+        elif ti.static(closed) or j < ne:
             km = (ws[b, (j + 1) % n, L.S_WS] - ws[b, j, L.S_WS]) / h - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
         ws[b, j, L.S_KM] = km
         kw = 0.0
-        if ti.static(closed) or (j > 0 and j < n - 1):
+        if ti.static(feats & L.F_ENDS and not closed):
+            if j > 0 and j < n - 1:
+                m1 = ws[b, j, L.S_MS]
+                m0 = ws[b, j - 1, L.S_MS]
+                if j == 1 and par[b, L.P_TWC0] > 0.0:
+                    m0 = par[b, L.P_DOM0]
+                if j == n - 2 and par[b, L.P_TWC1] > 0.0:
+                    m1 = par[b, L.P_DOM1]
+                kw = (m1 - m0) / h + ws[b, j, L.S_GEO] - par[b, L.P_R] * ws[b, j, L.S_WS]
+        elif ti.static(closed) or (j > 0 and j < n - 1):
             jm = (j - 1 + n) % n
             kw = (ws[b, j, L.S_MS] - ws[b, jm, L.S_MS]) / h + ws[b, j, L.S_GEO] - par[b, L.P_R] * ws[b, j, L.S_WS]
         ws[b, j, L.S_KW] = kw
@@ -168,14 +246,14 @@ def twist_rates(ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: t
 def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, n, cdt, closed: ti.template(), feats: ti.template()):
     """All stage derivatives from the stage inputs in V_XS, V_VS, S_WS, S_MS."""
     compute_edges(wv, ws, b0, b1, n, closed)
-    project_stage_velocity(wv, ws, par, b0, b1, n, cdt, closed)
+    project_stage_velocity(wv, ws, par, b0, b1, n, cdt, closed, feats)
     elastic_forces(wv, ws, par, b0, b1, n, cdt, closed, feats)
     if ti.static(feats & L.F_CONTACT):
         C.contact_forces(wv, ws, par, cells, b0, b1, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
             wv[b, i, L.V_Q] += wv[b, i, L.V_FC]
-    tension_and_acceleration(wv, ws, par, b0, b1, n, cdt, closed)
-    twist_rates(ws, par, b0, b1, n, cdt, closed)
+    tension_and_acceleration(wv, ws, par, b0, b1, n, cdt, closed, feats)
+    twist_rates(ws, par, b0, b1, n, cdt, closed, feats)
 
 
 # -- the lean evaluation (the implicit integrator) ----------------------------------
@@ -677,9 +755,11 @@ def load_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
 
 
 @ti.func
-def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template()):
+def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                  feats: ti.template() = 0):
     """After a step: one Newton step of |e_j| = h on positions (with the
-    matching geometric twist change), then the velocity projection."""
+    matching geometric twist change), then the velocity projection. F_ENDS
+    (the RK4 step): held nodes do not move."""
     ne = n if ti.static(closed) else n - 1
     for b, i in ti.ndrange((b0, b1), n):
         wv[b, i, L.V_XS] = x[b, i]
@@ -688,9 +768,13 @@ def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: 
         h = par[b, L.P_H]
         le = ws[b, j, L.S_L]
         ws[b, j, L.S_RHS] = (h * h - le * le) / (2.0 * le)
-    solve_all(wv, ws, par, b0, b1, n, 0.0, closed)
+    _solve_stage(wv, ws, par, b0, b1, n, 0.0, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
-        wv[b, i, L.V_KX] = constraint_force(wv, ws, b, i, n, closed) / node_mass(par[b, L.P_H], i, n, closed)
+        if ti.static(feats & L.F_ENDS):
+            wv[b, i, L.V_KX] = constraint_force(wv, ws, b, i, n, closed) * _inv_mass_free(par, b, i, n, par[b, L.P_H],
+                                                                                        closed, feats)
+        else:
+            wv[b, i, L.V_KX] = constraint_force(wv, ws, b, i, n, closed) / node_mass(par[b, L.P_H], i, n, closed)
     for b, i in ti.ndrange((b0, b1), n):
         if ti.static(closed) or (i > 0 and i < n - 1):
             im = (i - 1 + n) % n
@@ -706,7 +790,7 @@ def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: 
         wv[b, i, L.V_XS] = x[b, i]
         wv[b, i, L.V_VS] = v[b, i]
     compute_edges(wv, ws, b0, b1, n, closed)
-    project_stage_velocity(wv, ws, par, b0, b1, n, 0.0, closed)
+    project_stage_velocity(wv, ws, par, b0, b1, n, 0.0, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         v[b, i] = wv[b, i, L.V_VS]
 
