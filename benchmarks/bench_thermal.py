@@ -10,6 +10,14 @@ wall time per simulated time unit of the 8-rod batch.
     python benchmarks/bench_thermal.py [--t-end 40] [--dts 1e-3,5e-4,2.5e-4,1.25e-4] [--no-off]
     python benchmarks/bench_thermal.py --overdamped [--t-end 22]
     python benchmarks/bench_thermal.py --ring [--t-end 20]
+    python benchmarks/bench_thermal.py --short [--t-end 22]
+
+--short: the step bias on a short rod, h = Lp/7 (N = 8, L = Lp = 1, kT = 1,
+η = 2; 16 rods sampled every 0.02 after t = 2): 1 − ⟨cos φ⟩ and the kinetic
+energy of a free rod against the exact values, and a rod pinned at s = 0 and
+pulled by f ẑ at f·Lp/kT = 3 (16 rods every 0.05 after t = 3): ⟨z⟩ directly
+and by the transverse estimator (f/kT)⟨(Δx² + Δy²)/2⟩, against the exact
+discrete chain, at dt = 5e-5, 2.5e-5, 1.25e-5.
 
 --ring: Lk against dt on a noisy closed ring (N = 48, L = 2π, Tw = 1.2,
 kT = 0.05, contact on, inertial and overdamped): the largest |Lk − Lk(0)|
@@ -57,6 +65,34 @@ def run(dt, fixman, t_end, rods=8, nodes=32, kT=1.0, t_eq=2.0, every=0.1, model=
     return (1 - m) / (1 - c_ex), se / (1 - c_ex), k / want, kse / want, wall, sc.h
 
 
+def tether(dt, force, t_end, rods=16, t_eq=3.0, every=0.05):
+    """⟨z⟩ of a rod pinned at s = 0 and pulled by f ẑ (N = 8, L = Lp = 1), direct and
+    transverse, over the exact discrete chain's: (direct, SE, transverse, SE)."""
+    n = 8
+    sc = tr.scene_from_dict({
+        "rod": {"topology": "open", "nodes": n, "length": 1.0, "perturbation": 0.0},
+        "drag": {"eta1": 2.0, "eta2": 2.0}, "thermal": {"kT": 1.0, "seed": 11},
+        "ends": {"start": "pinned", "end_force": [0.0, 0.0, force]},
+        "run": {"dt": dt, "t_end": 1e6, "output_interval": 1.0}})
+    ens = tr.Ensemble([sc] * rods)
+    ens.advance_to(t_eq)
+    t, d = t_eq, []
+    while t < t_end - 1e-12:
+        t += every
+        ens.advance_to(t)
+        x = ens.x.to_numpy()
+        d.append(x[:, -1] - x[:, 0])
+    d = np.asarray(d)
+    exact = stats.discrete_force_extension(n - 1, sc.h, 1.0, force)
+
+    def blocks(y, nb=5):                  # per-rod contiguous blocks, SE over blocks × rods
+        m = y.shape[0] // nb * nb
+        b = y[y.shape[0] - m:].reshape(nb, -1, y.shape[1]).mean(1).ravel()
+        return b.mean() / exact, b.std(ddof=1) / np.sqrt(b.size) / exact
+
+    return (*blocks(d[:, :, 2]), *blocks(0.5 * force * (d[:, :, 0] ** 2 + d[:, :, 1] ** 2)))
+
+
 def ring(dt, t_end, model="inertial", every=0.05):
     """(max |Lk − Lk0|, Var Tw, Var Wr, min distance / contact diameter, wall s) of a noisy twisted ring;
     (None, t, None, None, wall) if it blew up by time t."""
@@ -92,7 +128,18 @@ def main(argv=None):
                     help="the overdamped model instead: L = 3, N = 16, ζ = 1, kT = 0.01 (Lp = 100, a smooth chain); "
                          "prints λ_max·dt, λ_max = 16A/(ζh⁴)")
     ap.add_argument("--ring", action="store_true", help="Lk drift and Var(Tw) = Var(Wr) against dt on a noisy ring")
+    ap.add_argument("--short", action="store_true", help="the step bias on a short rod (h = Lp/7), free and tethered")
     a = ap.parse_args(argv)
+    if a.short:
+        t_end = a.t_end if a.t_end != ap.get_default("t_end") else 22.0
+        print("| dt | free rod: 1 − ⟨cos φ⟩ / exact | ⟨kinetic⟩ / (2N+1)kT/2 | tethered, f·Lp/kT = 3: direct ⟨z⟩ / exact | transverse / exact |")
+        print("|---:|---:|---:|---:|---:|")
+        for dt in (5e-5, 2.5e-5, 1.25e-5):
+            c, cse, k, kse, _, _ = run(dt, True, t_end, rods=16, nodes=8, kT=1.0, every=0.02, length=1.0)
+            z, zse, q, qse = tether(dt, 3.0, t_end + 1.0)
+            print(f"| {dt:g} | {c:.3f} ± {cse:.3f} | {k:.3f} ± {kse:.3f} | {z:.3f} ± {zse:.3f} | {q:.3f} ± {qse:.3f} |",
+                  flush=True)
+        return
     if a.ring:
         print("| model | dt | max \\|Lk − Lk(0)\\| | Var(Tw) | Var(Wr) | closest approach / 2a | wall s |")
         print("|---|---:|---:|---:|---:|---:|---:|")
