@@ -85,10 +85,9 @@ def tether(dt, force, t_end, rods=16, t_eq=3.0, every=0.05):
     d = np.asarray(d)
     exact = stats.discrete_force_extension(n - 1, sc.h, 1.0, force)
 
-    def blocks(y, nb=5):                  # per-rod contiguous blocks, SE over blocks × rods
-        m = y.shape[0] // nb * nb
-        b = y[y.shape[0] - m:].reshape(nb, -1, y.shape[1]).mean(1).ravel()
-        return b.mean() / exact, b.std(ddof=1) / np.sqrt(b.size) / exact
+    def blocks(y):                        # per-rod contiguous blocks, SE over blocks × rods
+        m, se = stats.rod_block_mean(y)
+        return m / exact, se / exact
 
     return (*blocks(d[:, :, 2]), *blocks(0.5 * force * (d[:, :, 0] ** 2 + d[:, :, 1] ** 2)))
 

@@ -199,6 +199,26 @@ def test_twist_variance_open_formula_and_monte_carlo():
     assert tw.var() == pytest.approx(disc, rel=0.02)
 
 
+def test_rod_block_mean_pools_independent_rods():
+    """Eight independent AR(1) rods (ρ = 0.9, 20 000 samples each): the pooled
+    block error over 5 blocks × 8 rods finds the true s.e. of the grand mean,
+    σ/√(rods·n)·√((1+ρ)/(1−ρ)), within a factor 1.4 (40 block means: ±11%
+    scatter); the mean is the plain mean of all samples."""
+    rng = np.random.default_rng(4)
+    n, rods, rho = 20_000, 8, 0.9
+    e = rng.normal(size=(n, rods)) * math.sqrt(1 - rho ** 2)
+    y = np.empty((n, rods))
+    y[0] = rng.normal(size=rods)
+    for i in range(1, n):
+        y[i] = rho * y[i - 1] + e[i]
+    true_se = 1.0 / math.sqrt(n * rods) * math.sqrt((1 + rho) / (1 - rho))
+    mean, se = stats.rod_block_mean(y)
+    assert mean == pytest.approx(y.mean(), rel=1e-12)
+    assert true_se / 1.4 < se < 1.4 * true_se
+    with pytest.raises(ValueError):
+        stats.rod_block_mean(y[:3])
+
+
 def test_block_mean_on_a_correlated_series():
     """AR(1), ρ = 0.9 (τ ≈ 10 samples): the block error finds the true s.e. of the mean,
     σ/√n·√((1+ρ)/(1−ρ)), within a factor 1.6 (10 blocks: ±24% scatter); the naive one is √19 too small."""

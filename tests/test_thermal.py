@@ -283,15 +283,6 @@ def _wlc_extension(length, lp, f_over_kT, lmax=60):
     return (log_z(f_over_kT + d) - log_z(f_over_kT - d)) / (2 * d)
 
 
-def _rod_blocks(y, nblocks=5):
-    """(mean, SE) of per-rod series y (time, rods): each rod's series cut into
-    `nblocks` contiguous blocks; SE = std(block means)/√(blocks), the rods'
-    noise streams being independent."""
-    f = y.shape[0] // nblocks * nblocks
-    b = y[y.shape[0] - f:].reshape(nblocks, f // nblocks, -1).mean(axis=1).ravel()
-    return float(y.mean()), float(b.std(ddof=1) / math.sqrt(b.size))
-
-
 # f·Lp/kT and the number of rods given to each (the low forces lean on the
 # transverse estimator; f = 1 needs the most for the direct one)
 FORCES = {0.1: 6, 0.3: 6, 1.0: 32, 3.0: 6, 10.0: 6}
@@ -341,8 +332,8 @@ def test_force_extension_of_a_tethered_rod():
     for f in FORCES:
         sel = which == f
         exact = stats.discrete_force_extension(n - 1, h, 1.0 / kT, f / kT)
-        zm, zse = _rod_blocks(d[:, sel, 2])
-        pm, pse = _rod_blocks(0.5 * (f / kT) * (d[:, sel, 0] ** 2 + d[:, sel, 1] ** 2))
+        zm, zse = stats.rod_block_mean(d[:, sel, 2])
+        pm, pse = stats.rod_block_mean(0.5 * (f / kT) * (d[:, sel, 0] ** 2 + d[:, sel, 1] ** 2))
         r, rse, q, qse = zm / exact, zse / exact, pm / exact, pse / exact
         print(f"f·Lp/kT = {f:g}: direct {r:.3f} ± {rse:.3f}, transverse {q:.3f} ± {qse:.3f} of the exact "
               f"discrete ⟨z⟩ = {exact:.4f} ({sel.sum()} rods × {t_end - t_eq:g}); continuum WLC "

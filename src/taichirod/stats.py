@@ -167,6 +167,19 @@ def block_mean(series, nblocks: int = DEFAULT_NBLOCKS):
     return mean, se
 
 
+def rod_block_mean(series, nblocks: int = 5):
+    """(mean, standard error) of per-rod time series y (time, rods) from rods
+    with independent noise streams: each rod's series is cut into `nblocks`
+    contiguous blocks (the first F mod nblocks samples only enter the mean),
+    and SE = std(all rods' block means, ddof=1)/sqrt(nblocks·rods)."""
+    y = np.asarray(series, dtype=np.float64)
+    if y.ndim != 2 or y.shape[0] < nblocks:
+        raise ValueError("rod_block_mean: expected a (time, rods) series with at least nblocks samples")
+    m = y.shape[0] // nblocks
+    b = y[y.shape[0] - nblocks * m:].reshape(nblocks, m, -1).mean(axis=1).ravel()
+    return float(y.mean()), float(b.std(ddof=1) / math.sqrt(b.size))
+
+
 def _per_block(y: np.ndarray, nblocks: int) -> np.ndarray:
     """The block means of block_mean (nb, ...), or y itself when it has fewer than 2 samples."""
     f = y.shape[0]
