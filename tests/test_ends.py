@@ -175,11 +175,11 @@ def _greenhill_estimate(tension, n):
     return float(roots[np.argmin(np.abs(roots - 1.0))]), rates
 
 
-@pytest.mark.parametrize("tension", [1.0, 3.0])
+@pytest.mark.parametrize("tension", [1.0, pytest.param(3.0, marks=pytest.mark.slow)])
 def test_greenhill_twisted_rod_under_tension_buckles_at_the_critical_moment(tension):
     # Greenhill: a straight rod under tension T (a dead load, TL²/A = 1 and 3)
-    # and a twisting moment M buckles at M_c = 2A√((π/L)² + T/A) (hinged ends).
-    # Swept over 0.98, 1.00, 1.02 M_c at N = 33, a deflection decays below and
+    # and a twisting moment M buckles at M_c = 2A√((π/L)² + T/A) (hinged ends;
+    # TL²/A = 3 in the slow set). Swept over 0.98, 1.00, 1.02 M_c at N = 33, a deflection decays below and
     # grows above, and the zero of the rate is M_c within 1%.
     est, rates = _greenhill_estimate(tension, 33)
     print(f"Greenhill T = {tension}: rates {np.round(rates, 4).tolist()} at 0.98, 1, 1.02 M_c; "
