@@ -12,7 +12,8 @@ velocities and the twist need to settle (t_eq).
 
   taichirod  an `Ensemble` of R copies of one scene (each its own noise
              stream, all rods in one kernel launch per chunk): the inertial
-             model (mass h per node) with the Fixman force, fixed dt.
+             model (mass h per node) with the Fixman force, fixed dt, thermal.scheme
+             "midpoint" (the default) or "euler" per run.
   NumPy BD   M chains advanced together (arrays (M, N, 3)), Euler–Maruyama
              dx = −∇E dt/ζ_i + √(2kT dt/ζ_i)·ξ, ζ_i = η·(h, h/2 at the ends),
              E = Σ k_s(|b| − h)²/2 (stiff harmonic bonds, k_s = κ·kT/h²) +
@@ -28,7 +29,7 @@ independent samples n = (chains × sampled time)/τ_int, samples/s = n / (wall
 time of the sampled part), and ⟨R²⟩ ± √(Var R²/n) against the exact discrete
 value `stats.discrete_R2` (the stiff ensemble's C_k = ⟨cos φ⟩^k).
 
-    python benchmarks/bench_wlc_samples.py [--quick] [--ours 2:6.25e-5,2:1.25e-4,0.5:6.25e-5]
+    python benchmarks/bench_wlc_samples.py [--quick] [--ours 2:2e-3,2:4e-3,0.5:2e-3,2:6.25e-5:euler]
                                           [--eta 2] [--bd-dts 2e-5] [--kappa 1000]
 """
 
@@ -105,20 +106,19 @@ def summary(name, n, dt, wall, r2, exact, extra=""):
     return ns / wall
 
 
-def run_taichirod(dt, rods, t_eq, t_run, length, nodes, eta, seed=11):
+def run_taichirod(dt, rods, t_eq, t_run, length, nodes, eta, seed=11, scheme="midpoint"):
     sc = tr.scene_from_dict({
         "rod": {"topology": "open", "length": length, "nodes": nodes, "perturbation": 0.0},
         "model": {"dynamics": "inertial"}, "drag": {"eta1": eta, "eta2": eta},
-        "thermal": {"kT": 1.0, "seed": seed},
+        "thermal": {"kT": 1.0, "seed": seed, "scheme": scheme},
         "run": {"dt": dt, "t_end": 1e6, "output_interval": 1.0}})
     ens = tr.Ensemble([sc] * rods)
     ens.set_state(x=equilibrium_chains(rods, nodes, sc.h, 1.0, np.random.default_rng(seed)), project=True)
     ens.advance_to(t_eq)             # compiles the kernels, settles v, ω, spin
-    t, r2 = t_eq, []
+    r2 = []
     t0 = time.perf_counter()
-    while t < t_eq + t_run - 1e-12:
-        t += EVERY
-        ens.advance_to(t)
+    for k in range(1, int(round(t_run / EVERY)) + 1):      # counted, so that t_run/EVERY samples are taken
+        ens.advance_to(t_eq + k * EVERY)
         x = ens.x.to_numpy()
         d = x[:, -1] - x[:, 0]
         r2.append(np.einsum("bd,bd->b", d, d))
@@ -180,14 +180,16 @@ def main(argv=None):
     ap.add_argument("--length", type=float, default=5.0, help="L in units of Lp (default 5)")
     ap.add_argument("--nodes", type=int, default=16)
     ap.add_argument("--eta", type=float, default=2.0, help="the BD's drag per unit length")
-    ap.add_argument("--ours", default="2:6.25e-5,2:1.25e-4,0.5:6.25e-5",
-                    help="taichirod runs as η:dt pairs ('' for none); the BD's samples/s does not depend on η "
-                         "(its τ_int and its stable dt both scale with η), taichirod's dt limit does not")
+    ap.add_argument("--ours", default="2:2e-3,2:4e-3,0.5:2e-3,2:6.25e-5:euler",
+                    help="taichirod runs as η:dt[:scheme] (scheme midpoint, the default, or euler; '' for none); "
+                         "the BD's samples/s does not depend on η (its τ_int and its stable dt both scale with η), "
+                         "taichirod's dt limit does not")
     ap.add_argument("--rods", type=int, default=None, help="taichirod: rods in the ensemble (default 16; quick 8)")
     ap.add_argument("--bd-dts", default="2e-5", help="bead–spring steps (must divide 0.05; '' for none)")
     ap.add_argument("--bd-chains", type=int, default=None, help="bead–spring chains (default 16; quick 8)")
     ap.add_argument("--kappa", type=float, default=1000.0, help="bond stiffness k_s = κ kT/h²")
-    ap.add_argument("--t-run", type=float, default=None, help="sampled time per chain, both methods (default 25; quick 20)")
+    ap.add_argument("--t-run", type=float, default=None, help="sampled time per chain, both methods (default 25; quick "
+                    "20); the midpoint rows sample 4× as long")
     a = ap.parse_args(argv)
     t_run = a.t_run or (20.0 if a.quick else 25.0)
     a.rods = a.rods or (8 if a.quick else 16)
@@ -199,10 +201,15 @@ def main(argv=None):
           f"(continuum worm-like chain {stats.kratky_porod_R2(a.length, 1.0):.4f})")
     print("| method | N | dt | wall s | sim time (chains × t) | τ_int | samples/s | ⟨R²⟩ / exact ± SE |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for pair in (p for p in a.ours.split(",") if p):
-        eta_ours, dt = (float(v) for v in pair.split(":"))
-        name = f"taichirod Ensemble ({a.rods} rods, inertial, η = {eta_ours:g})"
-        wall, r2 = run_taichirod(dt, a.rods, t_eq, t_run, a.length, a.nodes, eta_ours)
+    for spec in (p for p in a.ours.split(",") if p):
+        parts = spec.split(":")
+        eta_ours, dt = float(parts[0]), float(parts[1])
+        scheme = parts[2] if len(parts) > 2 else "midpoint"
+        name = f"taichirod Ensemble ({a.rods} rods, inertial, η = {eta_ours:g}, {scheme})"
+        # the midpoint rows are cheap: they sample 4× longer, so that their ⟨R²⟩ error is a fair one
+        # (τ_int from 25 time units is itself noisy)
+        t_row = t_run * (4 if scheme == "midpoint" else 1)
+        wall, r2 = run_taichirod(dt, a.rods, t_eq, t_row, a.length, a.nodes, eta_ours, scheme=scheme)
         if r2 is None:
             print(f"| {name} | {a.nodes} | {dt:g} | {wall:.1f} | — | — | — | unstable |")
             continue

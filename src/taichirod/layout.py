@@ -20,7 +20,8 @@ F_ANISO = 2        # resistive-force drag, ζ∥ ≠ ζ⊥
 F_BODY = 4         # uniform body force
 F_OVERDAMPED = 8   # no inertia: velocity = mobility × force
 F_ENDS = 16        # held (pinned/clamped), loaded or turned ends of an open rod ([ends])
-F_THERMAL = 32     # thermal noise ([thermal]): random forces and torques, the Fixman force, one-stage scheme
+F_THERMAL = 32     # thermal noise ([thermal]): random forces and torques, the Fixman force
+F_TMID = 64        # with F_THERMAL: the two-stage midpoint scheme (thermal.scheme = "midpoint"); without: Euler
 
 # vec3 work slots
 V_XS = 0     # stage position (nodes)

@@ -286,6 +286,8 @@ def likely_cause(scene: Scene, dt: float, diag: dict | None = None, contact: boo
         if _kT(scene) > 0.0:
             dt_part = (f"run.dt = {dt:.3g} is likely too large for the thermal scheme's explicit part (the "
                        f"curvature of a rough thermal chain, the Fixman force): lower run.dt")
+            if getattr(scene.thermal, "scheme", "midpoint") == "euler":
+                dt_part += ', or use thermal.scheme = "midpoint" (steps 16–32× longer at the same bias)'
         elif scene.run.dt == AUTO:
             dt_part = (f'the adaptive step (run.dt = "auto", dt = {dt:.3g}, run.rtol = {scene.run.rtol:g}) could not '
                        f"follow the motion: lower run.rtol or set run.dt_max")

@@ -94,7 +94,7 @@ CEIL_RELAX = 1.003
 
 @ti.func
 def _tau(par: ti.template(), b, feats: ti.template()):
-    """τ of the implicit stage: γ·dt (ARS(2,2,2)); dt/2 for the thermal one-stage scheme."""
+    """τ of the implicit stage: γ·dt (ARS(2,2,2)); dt/2 for the thermal schemes."""
     c = GAMMA
     if ti.static(feats & L.F_THERMAL):
         c = 0.5
@@ -590,36 +590,47 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     E_x = 0 (ẋ = v is implicit) and E_m = 0 (the twist waves are); the
     geometric twist is not a rate here but the exact change of each implicit
     stage (`geometric_twist`), so the explicit twist rate left is the dilution −rω.
-    Thermal runs (F_THERMAL) take the one-stage scheme of `thermal_stage` instead."""
+    Thermal runs (F_THERMAL) take the scheme of `thermal_stage` instead (one stage, or two with F_TMID)."""
     if ti.static(feats & L.F_THERMAL):
-        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, closed, feats, serial)
+        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial)
     else:
         ars_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial)
 
 
 @ti.func
 def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
-                  ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, closed: ti.template(),
+                  ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s, closed: ti.template(),
                   feats: ti.template(), serial: ti.template() = False):
-    """The thermal step (F_THERMAL): explicit Euler for E (with the step's noise
-    and the Fixman force in it), the trapezoidal rule for the linear implicit
-    part I, one evaluation per step:
-        yₙ₊₁ = yₙ + dt E(yₙ) + (dt/2)[I(yₙ) + I(yₙ₊₁)],
-    i.e. Y = Y* + τI(Y) with τ = dt/2, Y* = yₙ + dt E(yₙ) + (dt/2) I(yₙ). The
-    trapezoidal rule gives a linear SDE's exact stationary covariance at any
-    step (the discrete Lyapunov equation of the Cayley transform is the
-    continuous one), so the stiff bending and twist modes are sampled at kT/2
-    each however large dt·λ is; an L-stable stage would under-sample them by
-    ~2/(λdt). Weak order 1 in the explicit part."""
+    """The thermal step (F_THERMAL). The linear implicit part I takes the
+    trapezoidal rule, E (with the step's noise, frozen over the step, and the
+    Fixman force in it) explicit Euler or, with F_TMID, the explicit midpoint:
+
+      Euler (one stage, s = 0):
+          yₙ₊₁ = yₙ + dt E(yₙ) + (dt/2)[I(yₙ) + I(yₙ₊₁)];
+      midpoint (two stages, an IMEX Runge–Kutta pair of second order: the
+      explicit midpoint with the trapezoidal rule, both with c = (0, ½, 1)):
+          s = 0:  Y2 = yₙ + (dt/2)[E(yₙ) + I(Y2)]                   (a half step, only to evaluate E there),
+          s = 1:  yₙ₊₁ = yₙ + dt E(Y2) + (dt/2)[I(yₙ) + I(yₙ₊₁)].
+
+    Each is Y = Y* + τI(Y) with τ = dt/2. For a linear SDE (E = the noise
+    alone) both are the same map, yₙ₊₁ = (1 − τλ)⁻¹[(1 + τλ)yₙ + dt ξ], whose
+    stationary covariance is the exact one at any step (the discrete Lyapunov
+    equation of the Cayley transform is the continuous one): the stiff bending
+    and twist modes get kT/2 each however large λ·dt is; an L-stable stage
+    would under-sample them by ~2/(λdt). The explicit part decides the bias:
+    Euler's amplification |1 + iωdt|² = 1 + (ωdt)² pumps energy into every
+    mode E moves at first order in dt, the midpoint's 1 + (ωdt)⁴/4 at third."""
     n = x.shape[1]
     evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
-    for b, i in ti.ndrange((b0, b1), n):         # I_ω(yₙ) (and the random twist), before S_WS, S_MS change
+    for b, i in ti.ndrange((b0, b1), n):         # I_ω (and the random twist), before S_WS, S_MS change
         if ti.static(feats & L.F_OVERDAMPED):
-            ws[b, i, L.S_BR] = _twist_diffusion(ws, par, b, i, n, closed, feats)
+            if s == 0:
+                ws[b, i, L.S_BR] = _twist_diffusion(ws, par, b, i, n, closed, feats)
             ws[b, i, L.S_E1W] = TH.dminus_noise(ws, par, b, i, n, closed)
         else:
-            ws[b, i, L.S_BR] = _dminus_spin(ws, par, b, i, n, par[b, L.P_H], L.S_MS, closed, feats)
+            if s == 0:
+                ws[b, i, L.S_BR] = _dminus_spin(ws, par, b, i, n, par[b, L.P_H], L.S_MS, closed, feats)
             ws[b, i, L.S_E1W] = 0.0
     for b, i in ti.ndrange((b0, b1), n):
         dt = par[b, L.P_DT_TRY]
@@ -627,15 +638,40 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         if ti.static(feats & L.F_OVERDAMPED):
             izeta = 1.0 / par[b, L.P_ETA1]
             e = wv[b, i, L.V_KX] + izeta * wv[b, i, L.V_KX2]
-            wv[b, i, L.V_XS] = x[b, i] + dt * e - 0.5 * dt * izeta * wv[b, i, L.V_KX2]
-            ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
+            if ti.static(feats & L.F_TMID):
+                if s == 0:
+                    wv[b, i, L.V_V2] = -izeta * wv[b, i, L.V_KX2]          # I_x(yₙ)
+                    ws[b, i, L.S_E2W] = ws[b, i, L.S_BR]                   # I_ω(yₙ)
+                    wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * e
+                    ws[b, i, L.S_WS] = omega[b, i] + 0.5 * dt * ew
+                else:
+                    wv[b, i, L.V_XS] = x[b, i] + dt * e + 0.5 * dt * wv[b, i, L.V_V2]
+                    ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
+            else:
+                wv[b, i, L.V_XS] = x[b, i] + dt * e - 0.5 * dt * izeta * wv[b, i, L.V_KX2]
+                ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
         else:
             vs = wv[b, i, L.V_VS]
             e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * vs + wv[b, i, L.V_KX2]
-            wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * vs
-            wv[b, i, L.V_VS] = v[b, i] + dt * e - 0.5 * dt * (wv[b, i, L.V_KX2] + par[b, L.P_ETA1] * vs)
-            ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
-            ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_KM]
+            if ti.static(feats & L.F_TMID):
+                if s == 0:
+                    wv[b, i, L.V_V2] = -wv[b, i, L.V_KX2] - par[b, L.P_ETA1] * vs     # I_v(yₙ)
+                    ws[b, i, L.S_E2W] = ws[b, i, L.S_BR]                             # I_ω(yₙ)
+                    ws[b, i, L.S_M2] = ws[b, i, L.S_KM]                              # I_m(yₙ)
+                    wv[b, i, L.V_XS] = x[b, i]
+                    wv[b, i, L.V_VS] = v[b, i] + 0.5 * dt * e
+                    ws[b, i, L.S_WS] = omega[b, i] + 0.5 * dt * ew
+                    ws[b, i, L.S_MS] = spin[b, i] + 0.5 * dt * ws[b, i, L.S_NZ]
+                else:
+                    wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * v[b, i]
+                    wv[b, i, L.V_VS] = v[b, i] + dt * e + 0.5 * dt * wv[b, i, L.V_V2]
+                    ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
+                    ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_M2]
+            else:
+                wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * vs
+                wv[b, i, L.V_VS] = v[b, i] + dt * e - 0.5 * dt * (wv[b, i, L.V_KX2] + par[b, L.P_ETA1] * vs)
+                ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
+                ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_KM]
     implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats)
 
 
@@ -899,7 +935,7 @@ def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.
     while par[b, L.P_T] < t_target and k < max_attempts and par[b, L.P_FAIL] == 0.0:
         attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed, feats)
         nst = 2
-        if ti.static(feats & L.F_THERMAL):
+        if ti.static((feats & L.F_THERMAL) and not (feats & L.F_TMID)):
             nst = 1
         for s in range(nst):
             attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats, True)
