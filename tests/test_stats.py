@@ -137,6 +137,32 @@ def test_discrete_joint_cos_against_monte_carlo(a_over_kt, h):
     assert abs(c.mean() - stats.discrete_joint_cos(a_over_kt, h)) < 4 * se
 
 
+@pytest.mark.parametrize("a_over_kt,h", [(A_KT, H), (0.5, 1.0), (0.05, 1.0)])
+def test_discrete_joint_energy_against_monte_carlo(a_over_kt, h):
+    """<(2A/h) tan²(φ/2)>/kT of 4e5 inverse-CDF joint samples within 4 SE of
+    `discrete_joint_energy`; its small-h limit 1 − ε + O(ε²) (two quadratic
+    degrees of freedom, ε = h kT/A)."""
+    phi = sample_joint_angles(a_over_kt, h, 400_000, np.random.default_rng(8))
+    e = (2.0 * a_over_kt / h) * np.tan(phi / 2) ** 2
+    se = e.std() / math.sqrt(e.size)
+    assert abs(e.mean() - stats.discrete_joint_energy(a_over_kt, h)) < 4 * se
+    for eps in (1e-3, 1e-2):
+        assert abs(stats.discrete_joint_energy(1.0, eps) - (1 - eps)) < 3 * eps ** 2
+
+
+def test_matched_bending_stiffness_root():
+    """A_h solves <cos φ>(A_h/kT, h) = e^(−h/Lp) to round-off, scales with kT·Lp,
+    and is refused for non-positive input."""
+    for lp, h, kt in ((1.0, 1 / 3, 1.0), (2.0, 0.1, 0.5), (50.0, 5.0, 4.1)):
+        a = stats.matched_bending_stiffness(lp, h, kt)
+        assert stats.discrete_joint_cos(a / kt, h) == pytest.approx(math.exp(-h / lp), rel=1e-12)
+        assert a < lp * kt
+    assert stats.matched_bending_stiffness(2.0, 0.2, 3.0) == pytest.approx(
+        3.0 * 2.0 * stats.matched_bending_stiffness(1.0, 0.1, 1.0), rel=1e-12)
+    with pytest.raises(ValueError):
+        stats.matched_bending_stiffness(1.0, 0.0, 1.0)
+
+
 @pytest.mark.parametrize("n,c", [(1, 0.7), (2, 0.3), (7, -0.4), (50, 0.95), (40, 0.9995), (30, 1.0), (25, 0.0)])
 def test_discrete_r2_against_the_double_sum(n, c):
     i = np.arange(n)

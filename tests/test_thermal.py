@@ -15,7 +15,7 @@ from taichirod import stats
 from taichirod.errors import SceneError, UserError
 
 
-def _scene(nodes=32, length=10.0, kT=0.01, dt=5e-4, model="inertial", eta=2.0, topology="open", **sections):
+def _scene(nodes=32, length=10.0, kT=0.01, dt=1e-3, model="inertial", eta=2.0, topology="open", **sections):
     d = {"rod": {"topology": topology, "nodes": nodes, "length": length, "perturbation": 0.0},
          "model": {"dynamics": model}, "drag": {"eta1": eta, "eta2": eta},
          "thermal": {"kT": kT, "seed": 7},
@@ -81,6 +81,21 @@ def test_same_seed_same_run_and_every_rod_its_own_stream():
     assert np.abs(x[1] - x[0]).max() > 1e-6                 # rod 1 draws its own
 
 
+def test_sample_positions_frames_match_a_plain_run():
+    """Simulation.sample_positions(t_eq, t_end, every): one frame per output
+    after t_eq, each the state a plain run reaches then, with the same steps
+    and noise (to round-off: the stops at the outputs round t differently)."""
+    sc = _scene(nodes=12, length=1.0, kT=0.05, dt=1e-3)
+    ens = tr.Ensemble([sc] * 2)
+    x = ens.sample_positions(0.02, 0.05, 0.01)
+    assert x.shape == (3, 2, 12, 3)
+    ref = tr.Ensemble([sc] * 2)
+    ref.advance_to(0.04)
+    assert np.abs(x[1] - ref.x.to_numpy()).max() < 1e-12
+    ref.advance_to(0.05)
+    assert np.abs(x[2] - ref.x.to_numpy()).max() < 1e-12 and ref.nsteps == ens.nsteps == 50
+
+
 def test_resume_is_bit_identical():
     sc = _scene(nodes=12, length=1.0, kT=0.05, dt=1e-3, model="overdamped")
     whole = tr.Simulation(sc)
@@ -100,7 +115,7 @@ def test_resume_is_bit_identical():
 def test_noisy_ring_keeps_lk_and_edges(model):
     """A twisted ring with contact at kT = 0.05 (Lp = 20 = 3.2 L): Tw and Wr
     fluctuate, Tw + Wr does not (to round-off), edges stay exact."""
-    sc = _scene(nodes=48, length=2 * math.pi, kT=0.05, dt=2e-4 if model == "inertial" else 5e-5, model=model,
+    sc = _scene(nodes=48, length=2 * math.pi, kT=0.05, dt=4e-4 if model == "inertial" else 1e-4, model=model,
                 topology="closed", twist={"total": 1.2}, contact={"enabled": True})
     sim = tr.Simulation(sc)
     lk, tw = [], []
@@ -119,7 +134,7 @@ def test_noisy_ring_keeps_lk_and_edges(model):
 def test_equipartition_inertial():
     """⟨kinetic⟩ = (3N − (N − 1))·kT/2 (the edges are the constraints),
     ⟨spin⟩ = (N − 1)·kT/2, ⟨twist⟩ = (N − 2)·kT/2 (ω held at the free ends):
-    within 4 standard errors (≈ 3–6 %) at dt·ω_max ≈ 0.02 (2 % in the slow set)."""
+    within 4 standard errors (≈ 3–6 %) at dt·ω_max ≈ 0.04 (2 % in the slow set)."""
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
     snaps = _sample(tr.Ensemble([sc] * 4), 2.0, 60.0, 0.1)
@@ -140,6 +155,54 @@ def test_bending_angles_sample_the_stiff_chain():
     m, se = stats.block_mean(_joint_cos(_sample(ens, 5.0, 40.0, 0.1)))
     exact = 1.0 - stats.discrete_joint_cos(1.0 / kT, sc.h)
     assert abs((1.0 - m) - exact) < 4 * se + 0.01 * exact, (1.0 - m, se, exact)
+
+
+def test_midpoint_scheme_removes_the_euler_step_bias():
+    """The rough chain (h = Lp/3.1, N = 32, L = 10 Lp, kT = 1, η = 2) at dt = 1e-3:
+    the midpoint scheme samples the exact 1 − ⟨cos φ⟩ of the stiff chain and the
+    equipartition kinetic energy (2N + 1)kT/2 within 4 SE + 1.5 %; explicit Euler
+    at the same step pumps energy into the modes its explicit part moves
+    (|1 + iωdt|² = 1 + (ωdt)², first order in dt): kinetic > +8 %, joints > +6 %
+    (measured +17 % and +13 %, bench_thermal)."""
+    n, kT = 32, 1.0
+    res = {}
+    for scheme in ("midpoint", "euler"):
+        sc = _scene(nodes=n, kT=kT, dt=1e-3, thermal={"scheme": scheme})
+        snaps = _sample(tr.Ensemble([sc] * 4), 2.0, 12.0, 0.1)
+        c, cse = stats.block_mean(_joint_cos(snaps))
+        (ke, dof), _, _ = _energies(snaps, n, sc.h)
+        k, kse = stats.block_mean(ke)
+        c_ex = stats.discrete_joint_cos(1.0 / kT, sc.h)
+        res[scheme] = ((1 - c) / (1 - c_ex), cse / (1 - c_ex), k / (dof * kT / 2), kse / (dof * kT / 2))
+    j, jse, k, kse = res["midpoint"]
+    assert abs(j - 1) < 4 * jse + 0.015 and abs(k - 1) < 4 * kse + 0.015, res
+    assert jse < 0.03 and kse < 0.03
+    j, jse, k, kse = res["euler"]
+    assert k > 1.08 and j > 1.06, res
+
+
+def test_matched_stiffness_gives_the_continuum_persistence_length():
+    """thermal.match_persistence: the grid stiffness A_h makes the discrete
+    chain's ⟨cos φ⟩ = e^(−h/Lp), Lp = A/kT. Checked against the small-h series
+    A_h/A = 1 − 1.5ε + O(ε²) (ε = h/Lp, from ⟨cos φ⟩ = 1 − ε′ + 2ε′² + … of
+    the discrete joint), and by sampling: L = 10 Lp, N = 31 (h = Lp/3, A_h/A =
+    0.626), dt = 4e-3, 8 rods × 20: C_1 = e^(−h/Lp) and the fitted Lp = A/kT
+    within 4 SE + 1 % (C_1) and 4 SE + 2 % (Lp; SE ≈ 3 % here)."""
+    for eps in (1e-3, 1e-2):
+        r = stats.matched_bending_stiffness(1.0, eps, 1.0)
+        assert abs(r - (1 - 1.5 * eps)) < 3 * eps ** 2, (eps, r)
+    kT = 1.0
+    sc = _scene(nodes=31, kT=kT, dt=4e-3, eta=1.0, thermal={"match_persistence": True})
+    assert abs(sc.bending_stiffness - 0.6261044066) < 1e-9
+    assert _scene(nodes=31, kT=kT).bending_stiffness == 1.0
+    snaps = _sample(tr.Ensemble([sc] * 8), 2.0, 22.0, 0.1)
+    frames = np.stack([s["x"] for s in snaps])
+    c, cse = stats.block_mean(_joint_cos(snaps))
+    want = math.exp(-sc.h * kT)
+    assert abs(c / want - 1) < 4 * cse / want + 0.01, (c, cse, want)
+    fit = stats.persistence_length(frames, closed=False, h=sc.h)
+    assert abs(fit.lp - 1.0 / kT) < 4 * fit.lp_err + 0.02, fit
+    assert fit.lp_err < 0.05              # the slow test_worm_like_chain resolves 2 %
 
 
 def _log_det_gram(x, closed, h):
@@ -198,6 +261,10 @@ def test_fixman_force_is_minus_the_gradient_of_half_kT_ln_det_G(topology):
 def test_thermal_input_errors():
     with pytest.raises(SceneError, match="run.dt"):
         _scene(run={"dt": "auto"})
+    with pytest.raises(SceneError, match="thermal.match_persistence"):
+        _scene(kT=0.0, thermal={"match_persistence": True})
+    with pytest.raises(SceneError, match="thermal.scheme"):
+        _scene(thermal={"scheme": "rk4"})
     with pytest.raises(SceneError, match="thermal.kT"):
         _scene(run={"integrator": "rk4", "dt": 1e-4})
     with pytest.raises(SceneError, match="ends.start"):
@@ -220,33 +287,118 @@ def test_equipartition_to_two_percent():
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
     snaps = _sample(tr.Ensemble([sc] * 8), 2.0, 200.0, 0.1)
-    for series, dof in _energies(snaps, n, sc.h):
+    for name, (series, dof) in zip(("kinetic", "spin", "twist"), _energies(snaps, n, sc.h)):
         m, se = stats.block_mean(series)
         want = dof * kT / 2
+        print(f"{name}: {m / want:.4f} ± {se / want:.4f} of {dof}·kT/2")
         assert abs(m / want - 1.0) < 0.02, (m, se, want)
         assert se < 0.008 * want
 
 
 @pytest.mark.slow
 def test_fixman_force_on_a_rough_chain():
-    """h = Lp/3.1 (N = 32, L = 10 Lp): with the Fixman force the joints sample
+    """h = Lp/3.1 (N = 32, L = 10 Lp, dt = 5e-4, midpoint): with the Fixman force the joints sample
     the stiff chain's exact 1 − ⟨cos φ⟩ (within 2 %), and so does the per-joint
     persistence length −h/ln⟨cos φ⟩; the rigid-rod ensemble (fixman = false)
     bends more (√det G favours bent joints), by more than 3 %."""
     kT = 1.0
     res = {}
     for fix in (True, False):
-        sc = _scene(nodes=32, kT=kT, dt=1.25e-4, thermal={"fixman": fix})
+        sc = _scene(nodes=32, kT=kT, dt=5e-4, thermal={"fixman": fix})
         ens = tr.Ensemble([sc] * 8)
         c = _joint_cos(_sample(ens, 2.0, 40.0, 0.1))
         res[fix] = stats.block_mean(c)
     h = sc.h
     c_ex = stats.discrete_joint_cos(1.0 / kT, h)
     m, se = res[True]
+    m_off, se_off = res[False]
+    print(f"1 − <cos φ> / exact: {(1 - m) / (1 - c_ex):.4f} ± {se / (1 - c_ex):.4f} (Fixman), "
+          f"{(1 - m_off) / (1 - c_ex):.4f} ± {se_off / (1 - c_ex):.4f} (rigid)")
     assert abs((1.0 - m) / (1.0 - c_ex) - 1.0) < 0.02, (1.0 - m, se, 1.0 - c_ex)
     assert abs(math.log(c_ex) / math.log(m) - 1.0) < 0.02
-    m_off, se_off = res[False]
     assert (1.0 - m_off) / (1.0 - c_ex) > 1.03, (1.0 - m_off, se_off, 1.0 - c_ex)
+
+
+@pytest.mark.slow
+def test_worm_like_chain():
+    """An open rod L = 10 Lp (N = 31, h = Lp/3, kT = 1, A = 1, inertial, η = 1,
+    dt = 4e-3) with thermal.match_persistence: 48 rods × 400 time units after 5,
+    every 0.1. The tangent correlation decays as exp(−s/Lp) with Lp = A/kT within
+    2 % (fit of ln C_k, k = 1 … 5, s ≤ 1.7 Lp; block SE), and ⟨R²⟩ equals the
+    Kratky–Porod 2LpL[1 − (Lp/L)(1 − e^(−L/Lp))] within 3 % (the exact discrete
+    value for this grid is 1.0113 of it; SE from per-rod blocks, required < 1.5 %).
+    The far correlations C_k, k ≤ 12 (s ≤ 4 Lp), lie on e^(−s/Lp) within 4 SE + 2 %
+    of C_0."""
+    n, kT, length = 31, 1.0, 10.0
+    sc = _scene(nodes=n, length=length, kT=kT, dt=4e-3, eta=1.0, thermal={"match_persistence": True, "seed": 21})
+    rods, t_eq, t_end, every = 48, 5.0, 405.0, 0.1
+    x = tr.Ensemble([sc] * rods).sample_positions(t_eq, t_end, every)   # (time, rod, node, 3)
+    frames = x.transpose(1, 0, 2, 3).reshape(-1, n, 3)   # rod-major: the blocks are contiguous in time
+    h, lp = sc.h, 1.0 / kT
+    fit = stats.persistence_length(frames, closed=False, h=h, kmax=5)
+    k, c, cse = stats.tangent_correlation(frames, closed=False)
+    d = x[:, :, -1] - x[:, :, 0]
+    r2, r2se = stats.rod_block_mean(np.einsum("trd,trd->tr", d, d))
+    kp = stats.kratky_porod_R2(length, lp)
+    print(f"Lp = {fit.lp:.4f} ± {fit.lp_err:.4f} (joint {fit.lp_joint:.4f} ± {fit.lp_joint_err:.4f}); "
+          f"<R²>/KP = {r2 / kp:.4f} ± {r2se / kp:.4f}; C_k/e^(-s/Lp) = {np.round(c[:13] / np.exp(-k[:13] * h / lp), 3)}")
+    assert abs(fit.lp / lp - 1) < 0.02 and fit.lp_err < 0.01 * lp, fit
+    assert abs(r2 / kp - 1) < 0.03 and r2se < 0.015 * kp, (r2 / kp, r2se / kp)
+    far = np.abs(c[:13] - np.exp(-k[:13] * h / lp)) < 4 * cse[:13] + 0.02
+    assert far.all(), (c[:13], cse[:13])
+
+
+PLASMID_WR_FRACTION = 0.72     # Boles, White & Cozzarelli 1990 (EM of plectonemic supercoils)
+
+
+def _plasmid_writhe(dt, seeds, t_eq, t_end, every=0.5):
+    """Wr/ΔLk series (time, rod) of scenes/dna_plasmid.toml at step dt, one rod per seed,
+    and the largest |Lk − Lk(0)| over every output of every rod."""
+    from pathlib import Path
+    base = tr.load_scene(Path(__file__).resolve().parents[1] / "scenes" / "dna_plasmid.toml", {"run.dt": dt})
+    ens = tr.Ensemble.sweep(base, "thermal.seed", seeds)
+    dlk = base.twist.total
+    lk0 = [d["Lk"] for d in ens.all_diagnostics()]
+    t, wr, drift = 0.0, [], 0.0
+    while t < t_end - 1e-12:
+        t += every
+        ens.advance_to(t)
+        diags = ens.all_diagnostics()
+        drift = max(drift, max(abs(d["Lk"] - l0) for d, l0 in zip(diags, lk0)))
+        if t > t_eq + 1e-12:
+            wr.append([d["Wr"] / dlk for d in diags])
+    return np.asarray(wr), drift
+
+
+@pytest.mark.slow
+def test_supercoiled_plasmid():
+    """scenes/dna_plasmid.toml: 3000 bp at σ = −0.06 (ΔLk = −17.14), contact at
+    the effective diameter 5 nm, Langevin sampling (kT = 1.623, Lp = 50 nm,
+    C = 100 nm), one rod per step over 40 time units, the first 10 discarded
+    (the twisted circle writhes within 0.5; Wr then creeps up slowly, so the
+    block means of t = 10–20, 20–30, 30–40 are printed). At the scene's dt = 1e-4 (half the contact's
+    explicit limit) and at 5e-5: Lk kept to 1e-9 (no strand passes), and
+    ⟨Wr⟩/ΔLk within 0.08 of Boles et al.'s 0.72 (our d_eff and C are within
+    the published ranges, not fitted; 0.08 covers the spread of the
+    measurements and of the models' parameters); the two steps agree within
+    3 SE + 0.02. At the contact limit itself, 2e-4, the contacts are sampled
+    too hot and the writhe comes out high by more than 0.01: thermal runs with
+    contact need dt well below that limit."""
+    res = {}
+    for dt, seed in ((1e-4, 1), (5e-5, 3), (2e-4, 2)):
+        wr, drift = _plasmid_writhe(dt, [seed], 10.0, 40.0)
+        m, se = stats.rod_block_mean(wr)
+        res[dt] = (m, se)
+        blocks = wr[:, 0].reshape(3, -1).mean(1)        # t = 10–20, 20–30, 30–40
+        print(f"dt = {dt:g} (seed {seed}): <Wr>/ΔLk = {m:.4f} ± {se:.4f} (t = 10–20, 20–30, 30–40: "
+              f"{np.round(blocks, 4)}), max |Lk − Lk0| = {drift:.1e}")
+        assert drift < 1e-9, drift
+        assert se < 0.02
+    for dt in (1e-4, 5e-5):
+        assert abs(res[dt][0] - PLASMID_WR_FRACTION) < 0.08, res
+    (m1, s1), (m2, s2) = res[1e-4], res[5e-5]
+    assert abs(m1 - m2) < 3 * math.hypot(s1, s2) + 0.02, res
+    assert res[2e-4][0] > m2 + 0.01, res
 
 
 @pytest.mark.slow
@@ -255,7 +407,7 @@ def test_twist_variance_of_an_open_rod():
     ω held at the free ends) within 3 %: L = 1, N = 8, critically damped twist
     waves (η2 = 2π), 16 rods over 800 time units."""
     n, kT = 8, 0.01
-    sc = _scene(nodes=n, length=1.0, kT=kT, dt=5e-4, drag={"eta1": 5.0, "eta2": 2 * math.pi})
+    sc = _scene(nodes=n, length=1.0, kT=kT, dt=1e-3, drag={"eta1": 5.0, "eta2": 2 * math.pi})
     ens = tr.Ensemble([sc] * 16)
     ens.advance_to(2.0)
     t, tw = 2.0, []
@@ -265,6 +417,7 @@ def test_twist_variance_of_an_open_rod():
         tw.append(sc.h * ens.omega.to_numpy()[:, 1:-1].sum(1) / (2 * math.pi))
     m, se = stats.block_mean(np.concatenate(tw) ** 2)
     want, _ = stats.twist_variance_open(n, sc.h, kT)
+    print(f"Var Tw / exact: {m / want:.4f} ± {se / want:.4f}")
     assert abs(m / want - 1.0) < 0.03, (m, se, want)
     assert se < 0.02 * want
 
@@ -291,9 +444,9 @@ FORCES = {0.1: 6, 0.3: 6, 1.0: 32, 3.0: 6, 10.0: 6}
 @pytest.mark.slow
 def test_force_extension_of_a_tethered_rod():
     """A rod pinned at s = 0 (orientation free) and pulled at its free end by
-    f ẑ, f·Lp/kT = 0.1, 0.3, 1, 3, 10 (L = Lp, N = 8, kT = 1, dt = 5e-5; one
+    f ẑ, f·Lp/kT = 0.1, 0.3, 1, 3, 10 (L = Lp, N = 8, kT = 1, dt = 5e-4; one
     ensemble of 56 rods, each its own noise stream, sampled every 0.05 over
-    35 time units after 3), against the exact discrete chain's ⟨z⟩
+    60 time units after 3), against the exact discrete chain's ⟨z⟩
     (`stats.discrete_force_extension`, a transfer matrix).
 
     Two estimators of ⟨z⟩: the direct mean of z = (x_N − x_0)·ẑ, and the
@@ -310,23 +463,16 @@ def test_force_extension_of_a_tethered_rod():
     (at 0.1 and 0.3 its SE is ≈ 100 % and 35 %: a consistency check only).
     The Marko–Siggia value (an L ≫ Lp interpolation) and the continuum
     worm-like chain of this length are printed for context."""
-    n, kT, t_eq, t_end, every = 8, 1.0, 3.0, 38.0, 0.05
+    n, kT, t_eq, t_end, every = 8, 1.0, 3.0, 63.0, 0.05
     scenes, which = [], []
     for f, rods in FORCES.items():
-        sc = _scene(nodes=n, length=1.0, kT=kT, dt=5e-5, thermal={"seed": 5},
+        sc = _scene(nodes=n, length=1.0, kT=kT, dt=5e-4, thermal={"seed": 5},
                     ends={"start": "pinned", "end_force": [0.0, 0.0, f]})
         scenes += [sc] * rods
         which += [f] * rods
     which = np.asarray(which)
-    ens = tr.Ensemble(scenes)
-    ens.advance_to(t_eq)
-    t, d = t_eq, []
-    while t < t_end - 1e-12:
-        t += every
-        ens.advance_to(t)
-        x = ens.x.to_numpy()
-        d.append(x[:, -1] - x[:, 0])
-    d = np.asarray(d)                                   # (time, rod, 3)
+    x = tr.Ensemble(scenes).sample_positions(t_eq, t_end, every)
+    d = x[:, :, -1] - x[:, :, 0]                        # (time, rod, 3)
     h = scenes[0].h
     failures = []
     for f in FORCES:

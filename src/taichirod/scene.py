@@ -116,6 +116,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "fixman": Key("bool", True, "add the Fixman potential (kT/2)·ln det G, so that the rigid edges sample a "
                       "stiff filament's Boltzmann distribution in its bending angles (false: the rigid-rod "
                       "ensemble, with the extra metric factor √det G)"),
+        "scheme": Key("str", "midpoint", "the stochastic step: 'midpoint' (two evaluations: the explicit part by "
+                      "the midpoint rule, second order for the frozen-noise flow) or 'euler' (one evaluation, "
+                      "explicit Euler: weak order 1; the scheme of taichirod ≤ 2026-12-18)",
+                      choices=("midpoint", "euler")),
+        "match_persistence": Key("bool", False, "renormalise the grid's bending stiffness so that the discrete "
+                                 "chain's tangent correlation is the worm-like chain's exp(−s/Lp), Lp = A/kT, at "
+                                 "every s = k·h (A_h/A = 0.63, 0.75, 0.86 at h = Lp/3, Lp/5, Lp/10); false: the "
+                                 "grid uses A, and the chain's decay length is ≈ Lp·(1 + 1.5h/Lp)"),
     },
     "contact": {
         "enabled": Key("bool", False, "self-contact r⁻¹⁰ repulsion through a spatial hash"),
@@ -286,6 +294,17 @@ class Scene:
         """Arclength of node 0: −h/2 with the start clamped (its clamp point is
         the midpoint of the first edge), else 0."""
         return -0.5 * self.h if (not self.closed and self.ends.start == "clamped") else 0.0
+
+    @property
+    def bending_stiffness(self) -> float:
+        """The bending stiffness the kernels use: A = 1/Γ, or with thermal.match_persistence the
+        grid's renormalised A_h (`stats.matched_bending_stiffness`: the discrete chain's tangent
+        correlation is exp(−s/Lp), Lp = A/kT)."""
+        a = 1.0 / self.material.gamma
+        if self.thermal.match_persistence and self.thermal.kT > 0.0:
+            from .stats import matched_bending_stiffness
+            return matched_bending_stiffness(a / self.thermal.kT, self.h, self.thermal.kT)
+        return a
 
     @property
     def contact_radius(self) -> float:
@@ -514,6 +533,9 @@ def _check_thermal(scene: Scene, bad) -> None:
     model (its anisotropic mobility depends on the tangent and would need a
     divergence drift that is not implemented)."""
     if scene.thermal.kT == 0.0:
+        if scene.thermal.match_persistence:
+            bad("thermal.match_persistence", "expected thermal.kT > 0 (the renormalised stiffness gives the "
+                                             "persistence length A/kT)")
         return
     if scene.run.integrator != "implicit":
         bad("thermal.kT", "expected run.integrator = \"implicit\" for a thermal run (the RK4 path is the paper's "

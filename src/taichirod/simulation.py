@@ -71,7 +71,7 @@ def rod_parameters(scene: Scene) -> np.ndarray:
     p = np.zeros(L.NP)
     p[L.P_H] = scene.h
     p[L.P_R] = scene.growth.rate
-    p[L.P_GINV] = 1.0 / scene.material.gamma
+    p[L.P_GINV] = scene.bending_stiffness      # A (renormalised: thermal.match_persistence)
     p[L.P_OMEGA0] = scene.material.omega0
     p[L.P_ETA1] = scene.drag.eta1
     p[L.P_ETA2] = scene.drag.eta2
@@ -121,6 +121,7 @@ def rod_parameters(scene: Scene) -> np.ndarray:
 
 # keys that must agree across the rods of one batch (they fix array shapes or kernels)
 BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid", "run.integrator",
+                "thermal.scheme",
                 "model.dynamics")
 
 
@@ -140,6 +141,8 @@ def batch_features(scenes) -> int:
         f |= L.F_ENDS
     if any(sc.thermal.kT > 0.0 for sc in scenes):
         f |= L.F_THERMAL
+        if scenes[0].thermal.scheme == "midpoint":
+            f |= L.F_TMID
     return f
 
 
@@ -360,7 +363,7 @@ class Simulation:
         if self._parallel():
             for _ in range(max_attempts):
                 IM.begin_parallel(*args, t_target, self.closed, self.feats)
-                for s in range(1 if self.feats & L.F_THERMAL else 2):
+                for s in range(1 if (self.feats & L.F_THERMAL) and not (self.feats & L.F_TMID) else 2):
                     IM.stage_parallel(*args, self.cells, s, self.closed, self.feats)
                 if IM.finish_parallel(*args, t_target, self.closed, self.feats) == 0:
                     break
@@ -397,6 +400,18 @@ class Simulation:
         """Advance to time t (RK4: rounded to a whole number of steps)."""
         while not self.reached(t):
             self.advance(t, chunk)
+
+    def sample_positions(self, t_eq: float, t_end: float, every: float) -> np.ndarray:
+        """Advance to t_eq (the equilibration, discarded), then to t_end, and
+        return the node positions of every rod at t_eq + every, t_eq + 2·every, …,
+        t_end: an array (frames, rods, nodes, 3), e.g. for `stats`."""
+        self.advance_to(t_eq)
+        t, xs = t_eq, []
+        while t < t_end - 1e-12:
+            t += every
+            self.advance_to(t)
+            xs.append(self.x.to_numpy())
+        return np.asarray(xs)
 
     # -- regridding (paper section 5, numerics §8) ---------------------------
     def regrid(self):
@@ -551,7 +566,7 @@ class Simulation:
         current state, or of `snap` if given (a snapshot of that rod)."""
         snap = self.snapshot(rod) if snap is None else snap
         sc = self.scenes[rod]
-        return D.compute(snap, sc.material.gamma, sc.material.omega0, self.closed, overdamped=sc.overdamped,
+        return D.compute(snap, 1.0 / sc.bending_stiffness, sc.material.omega0, self.closed, overdamped=sc.overdamped,
                          units=sc.units)
 
 

@@ -379,11 +379,59 @@ def discrete_joint_cos(A_over_kT: float, h: float) -> float:
     return n / d
 
 
+def discrete_joint_energy(A_over_kT: float, h: float) -> float:
+    """<E_joint>/kT of one joint of the discrete chain in the stiff ensemble, E_joint = (2A/h) tan^2(phi/2)
+    (the bending energy (A/2h)|κb|^2 of one vertex): with β = 2A/(h kT) and w = tan^2(phi/2),
+
+        <E_joint>/kT = β <w> = β ∫ w e^{-βw} /(1+w)^2 dw / ∫ e^{-βw} /(1+w)^2 dw,
+
+    by the same graded Gauss–Legendre panels as `discrete_joint_cos`. Limits: 1 - ε + O(ε^2) with
+    ε = h kT/A (two quadratic degrees of freedom, kT/2 each, as h -> 0); -> 0 like β ln(1/β) as β -> 0."""
+    a, h = float(A_over_kT), float(h)
+    if not (a > 0 and h > 0) or not math.isfinite(a / h):
+        raise ValueError(f"discrete_joint_energy: expected A/kT > 0 and h > 0, got {a}, {h}")
+    beta = 2.0 * a / h
+    s = min(1.0, beta)
+    brk = np.concatenate([[0.0], np.geomspace(1e-8 * s, 60.0, 80)])
+    lo, hi = brk[:-1, None], brk[1:, None]
+    v = 0.5 * (hi - lo) * _GL_X[None] + 0.5 * (hi + lo)
+    ew = np.exp(-v) * 0.5 * (hi - lo) * _GL_W[None]
+    w = v / beta
+    return float(np.sum(ew * v / (1 + w) ** 2) / np.sum(ew / (1 + w) ** 2))
+
+
 def discrete_persistence_length(A_over_kT: float, h: float) -> float:
     """The discrete chain's effective persistence length Lp_eff = -h / ln<cos phi>, the decay length
     of C_k = <cos phi>^k in arclength s = k h; Lp_eff = (A/kT) (1 + 1.5 ε + O(ε^2)), ε = h kT/A."""
     c = discrete_joint_cos(A_over_kT, h)
     return -float(h) / math.log(c)
+
+
+def matched_bending_stiffness(lp: float, h: float, kT: float) -> float:
+    """The grid's bending stiffness A_h that gives the discrete chain (stiff ensemble, edge h) the
+    continuum worm-like chain's tangent correlation e^{-s/Lp} at every s = k h: the root of
+    discrete_joint_cos(A_h/kT, h) = e^{-h/Lp} (the joints are independent, so C_k = <cos phi>^k).
+
+    The discrete chain's own decay length is (A/kT)(1 + 1.5 h kT/A + ...), so A_h < A:
+    A_h/A = 0.626, 0.751, 0.864, 0.929 at h = Lp/3, Lp/5, Lp/10, Lp/20, and -> 1 as h -> 0.
+    This is the renormalisation of discrete worm-like-chain Brownian dynamics (the bending
+    constant chosen to give the chain the persistence length, as in Vologodskii's and
+    Klenin–Langowski's models). Bisection in log A_h to 1e-13 relative."""
+    lp, h, kT = float(lp), float(h), float(kT)
+    if not (lp > 0 and h > 0 and kT > 0) or not math.isfinite(lp / h):
+        raise ValueError(f"matched_bending_stiffness: expected Lp > 0, h > 0, kT > 0, got {lp}, {h}, {kT}")
+    target = math.exp(-h / lp)
+    lo, hi = math.log(1e-8 * lp), math.log(lp)          # <cos phi>(A_h = Lp kT) > target: the root is below
+    if discrete_joint_cos(math.exp(lo), h) > target:
+        raise ValueError(f"matched_bending_stiffness: no grid stiffness gives <cos phi> = e^(-h/Lp) at "
+                         f"h/Lp = {h / lp:.3g}")
+    while hi - lo > 1e-13:
+        mid = 0.5 * (lo + hi)
+        if discrete_joint_cos(math.exp(mid), h) > target:
+            hi = mid
+        else:
+            lo = mid
+    return kT * math.exp(0.5 * (lo + hi))
 
 
 def discrete_R2(n_edges: int, h: float, c: float) -> float:
