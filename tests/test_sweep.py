@@ -381,6 +381,7 @@ def _rows(path: Path) -> int:
         return 0
 
 
+@pytest.mark.slow          # 33 s: the default suite keeps the driver-killed rerun; this one joins the slow set
 def test_worker_killed_mid_sweep_loses_only_that_cases_progress(tmp_path):
     # four cases of ~1.6 s (160 frames, a checkpoint every 10); SIGKILL one
     # worker while both run a case past its second checkpoint

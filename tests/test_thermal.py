@@ -131,10 +131,15 @@ def test_noisy_ring_keeps_lk_and_edges(model):
     assert np.abs(np.asarray(lk) - 1.2).max() < 1e-10  # …and Lk stays put
 
 
-def test_equipartition_inertial():
-    """⟨kinetic⟩ = (3N − (N − 1))·kT/2 (the edges are the constraints),
-    ⟨spin⟩ = (N − 1)·kT/2, ⟨twist⟩ = (N − 2)·kT/2 (ω held at the free ends):
-    within 4 standard errors (≈ 3–6 %) at dt·ω_max ≈ 0.04 (2 % in the slow set)."""
+def test_equipartition_and_the_stiff_chain_joints():
+    """One sampled run (N = 32, L = 10, kT = 0.01, Lp = 100, 4 rods × 58,
+    dt·ω_max ≈ 0.04):
+    - equipartition: ⟨kinetic⟩ = (3N − (N − 1))·kT/2 (the edges are the
+      constraints), ⟨spin⟩ = (N − 1)·kT/2, ⟨twist⟩ = (N − 2)·kT/2 (ω held at
+      the free ends), within 4 standard errors (≈ 3–6 %; 2 % in the slow set);
+    - the joints: 1 − ⟨cos φ⟩ against the exact discrete value of the stiff
+      ensemble (independent joints with weight exp(−(2A/(h kT)) tan²(φ/2))
+      sin φ, the Fixman force on), within 4 SE + 1 %."""
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
     snaps = _sample(tr.Ensemble([sc] * 4), 2.0, 60.0, 0.1)
@@ -143,16 +148,7 @@ def test_equipartition_inertial():
         want = dof * kT / 2
         assert abs(m - want) < 4 * se + 0.005 * want, (m, se, want)
         assert se < 0.02 * want           # the test resolves an error of 8 %
-
-
-def test_bending_angles_sample_the_stiff_chain():
-    """1 − ⟨cos φ⟩ of the joints against the exact discrete value of the stiff
-    ensemble (independent joints with weight exp(−(2A/(h kT)) tan²(φ/2)) sin φ),
-    with the Fixman force; N = 32, L = 10, Lp = 100."""
-    n, kT = 32, 0.01
-    sc = _scene(nodes=n, kT=kT)
-    ens = tr.Ensemble([sc] * 4)
-    m, se = stats.block_mean(_joint_cos(_sample(ens, 5.0, 40.0, 0.1)))
+    m, se = stats.block_mean(_joint_cos(snaps))
     exact = 1.0 - stats.discrete_joint_cos(1.0 / kT, sc.h)
     assert abs((1.0 - m) - exact) < 4 * se + 0.01 * exact, (1.0 - m, se, exact)
 
@@ -282,7 +278,7 @@ def test_thermal_input_errors():
 
 @pytest.mark.slow
 def test_equipartition_to_two_percent():
-    """The same laws as `test_equipartition_inertial` with 8 rods over 200
+    """The same laws as `test_equipartition_and_the_stiff_chain_joints` with 8 rods over 200
     time units: kinetic, spin and twist energies within 2 %."""
     n, kT = 32, 0.01
     sc = _scene(nodes=n, kT=kT)
