@@ -292,6 +292,46 @@ def test_equipartition_to_two_percent():
 
 
 @pytest.mark.slow
+def test_each_bending_mode_of_a_straight_rod_holds_kT():
+    """Equipartition mode by mode: a free–free rod, L = 1, N = 16, A = 1,
+    kT = 0.01 (Lp = 100 L: nearly straight, so the modes are those of the
+    linear beam), η = 40 (the first mode, ω = 22, about critically damped),
+    dt = 1e-3, 32 rods × 80 time units, every 0.02. Each snapshot's transverse
+    displacement from its principal axis is projected on the free–free modes
+    of the discrete beam, K φ = λ M φ with K = (A/h³)DᵀD, M the node masses
+    (the rigid motions are the two zero modes and drop out). The mean energy
+    ½λ_k(a_x² + a_y²) of each of the first four bending modes (kL ≈ 4.73,
+    7.85, 11.0, 14.1) is kT, two polarisations of kT/2, within 2 %."""
+    n, kT = 16, 0.01
+    sc = _scene(nodes=n, length=1.0, kT=kT, eta=40.0)
+    x = tr.Ensemble([sc] * 32).sample_positions(1.0, 81.0, 0.02)        # (time, rod, node, 3)
+    h, a = sc.h, sc.bending_stiffness
+    d = np.zeros((n - 2, n))
+    for i in range(n - 2):
+        d[i, i:i + 3] = (1.0, -2.0, 1.0)
+    mu = np.full(n, h)
+    mu[0] = mu[-1] = 0.5 * h
+    lam, v = np.linalg.eigh((a / h ** 3) * (d.T @ d) / np.sqrt(np.outer(mu, mu)))
+    phi = v / np.sqrt(mu)[:, None]                        # M-orthonormal modes
+    assert abs(lam[0]) < 1e-6 and abs(lam[1]) < 1e-6      # translation and rotation
+    assert lam[2] == pytest.approx(4.7300 ** 4 * a, rel=0.05)
+    y = x - x.mean(axis=2, keepdims=True)
+    axis = np.linalg.svd(y, full_matrices=False)[2][..., 0, :]        # principal axis of each snapshot
+    ref = np.where(np.abs(axis[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    e1 = np.cross(axis, ref)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    e2 = np.cross(axis, e1)
+    energy = 0.0
+    for e in (e1, e2):
+        amp = np.einsum("trnd,trd,n,nk->trk", y, e, mu, phi[:, 2:6])
+        energy = energy + 0.5 * lam[2:6] * amp ** 2
+    for k in range(4):
+        m, se = stats.rod_block_mean(energy[:, :, k])
+        print(f"bending mode {k + 1}: {m / kT:.4f} ± {se / kT:.4f} kT")
+        assert abs(m / kT - 1.0) < 0.02 and se < 0.01 * kT, (k + 1, m / kT, se / kT)
+
+
+@pytest.mark.slow
 def test_fixman_force_on_a_rough_chain():
     """h = Lp/3.1 (N = 32, L = 10 Lp, dt = 5e-4, midpoint): with the Fixman force the joints sample
     the stiff chain's exact 1 − ⟨cos φ⟩ (within 2 %), and so does the per-joint
