@@ -45,6 +45,7 @@ fit) are only approximate there (good for Lp << L); R^2 is refused.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import NamedTuple
@@ -339,17 +340,21 @@ def histograms(out, t_eq: float = 0.0, columns=("Tw", "Wr"), bins: int = 40) -> 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
 
 
-def _laplace_pair(beta: float):
-    """β·(N, D), N = ∫_0^∞ e^{-βw} (1-w)/(1+w)^3 dw, D = ∫_0^∞ e^{-βw} /(1+w)^2 dw, by composite
-    24-point Gauss-Legendre on 80 geometrically graded panels in v = βw from 1e-8 min(1, β) to
-    v = 60 (the tail beyond is < 1e-26 of the integrals) and one panel [0, 1e-8 min(1, β)]."""
+def _panels(beta: float):
+    """Nodes v = βw and weights e^{-v}·dv of composite 24-point Gauss-Legendre on 80 geometrically
+    graded panels in v from 1e-8 min(1, β) to v = 60 (the tail beyond is < 1e-26 of the integrals)
+    and one panel [0, 1e-8 min(1, β)]: the quadrature of ∫_0^∞ e^{-βw} g(w) dw = ∫ e^{-v} g(v/β) dv/β."""
     s = min(1.0, beta)
     brk = np.concatenate([[0.0], np.geomspace(1e-8 * s, 60.0, 80)])
     a, b = brk[:-1, None], brk[1:, None]
     v = 0.5 * (b - a) * _GL_X[None] + 0.5 * (b + a)
-    wts = 0.5 * (b - a) * _GL_W[None]
+    return v, np.exp(-v) * 0.5 * (b - a) * _GL_W[None]
+
+
+def _laplace_pair(beta: float):
+    """β·(N, D), N = ∫_0^∞ e^{-βw} (1-w)/(1+w)^3 dw, D = ∫_0^∞ e^{-βw} /(1+w)^2 dw (`_panels`)."""
+    v, ew = _panels(beta)
     w = v / beta
-    ew = np.exp(-v) * wts
     n = float(np.sum(ew * (1 - w) / (1 + w) ** 3))
     d = float(np.sum(ew / (1 + w) ** 2))
     return n, d
@@ -391,11 +396,7 @@ def discrete_joint_energy(A_over_kT: float, h: float) -> float:
     if not (a > 0 and h > 0) or not math.isfinite(a / h):
         raise ValueError(f"discrete_joint_energy: expected A/kT > 0 and h > 0, got {a}, {h}")
     beta = 2.0 * a / h
-    s = min(1.0, beta)
-    brk = np.concatenate([[0.0], np.geomspace(1e-8 * s, 60.0, 80)])
-    lo, hi = brk[:-1, None], brk[1:, None]
-    v = 0.5 * (hi - lo) * _GL_X[None] + 0.5 * (hi + lo)
-    ew = np.exp(-v) * 0.5 * (hi - lo) * _GL_W[None]
+    v, ew = _panels(beta)
     w = v / beta
     return float(np.sum(ew * v / (1 + w) ** 2) / np.sum(ew / (1 + w) ** 2))
 
@@ -407,6 +408,7 @@ def discrete_persistence_length(A_over_kT: float, h: float) -> float:
     return -float(h) / math.log(c)
 
 
+@functools.lru_cache(maxsize=256)         # a scene asks for it at every diagnostics row
 def matched_bending_stiffness(lp: float, h: float, kT: float) -> float:
     """The grid's bending stiffness A_h that gives the discrete chain (stiff ensemble, edge h) the
     continuum worm-like chain's tangent correlation e^{-s/Lp} at every s = k h: the root of
