@@ -208,9 +208,8 @@ def convert(raw: dict) -> Units | None:
     if isinstance(kt_given, str):
         kt_bath = KB * temperature("thermal.kT", kt_given)
         thermal["kT"] = kt_bath * ell / C
-    noisy = (isinstance(thermal.get("kT", 0.0), (int, float)) and not isinstance(thermal.get("kT"), bool)
-             and thermal.get("kT", 0.0) > 0.0)
-    if noisy:
+    kt = thermal.get("kT", 0.0)
+    if isinstance(kt, (int, float)) and not isinstance(kt, bool) and kt > 0.0:     # (the schema checks bad types)
         zeta_par = zeta_perp
     zeta_rot = 4.0 * math.pi * mu * a_hydro ** 2
     tau = zeta_perp * ell ** 4 / C

@@ -635,43 +635,39 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     for b, i in ti.ndrange((b0, b1), n):
         dt = par[b, L.P_DT_TRY]
         ew = _dilution(par, b, i, n, ws[b, i, L.S_WS], closed) + ws[b, i, L.S_E1W]
+        # at yₙ keep I(yₙ) for the final stage (with minus signs: V_V2 = −I_x or −I_v):
+        # S_E2W = I_ω(yₙ), S_M2 = I_m(yₙ)
+        if s == 0:
+            if ti.static(feats & L.F_OVERDAMPED):
+                wv[b, i, L.V_V2] = wv[b, i, L.V_KX2]                              # I_x = −V_KX2/ζ
+            else:
+                wv[b, i, L.V_V2] = wv[b, i, L.V_KX2] + par[b, L.P_ETA1] * wv[b, i, L.V_VS]
+                ws[b, i, L.S_M2] = ws[b, i, L.S_KM]
+            ws[b, i, L.S_E2W] = ws[b, i, L.S_BR]
+        predictor = False
+        if ti.static(feats & L.F_TMID):
+            predictor = s == 0
         if ti.static(feats & L.F_OVERDAMPED):
             izeta = 1.0 / par[b, L.P_ETA1]
             e = wv[b, i, L.V_KX] + izeta * wv[b, i, L.V_KX2]
-            if ti.static(feats & L.F_TMID):
-                if s == 0:
-                    wv[b, i, L.V_V2] = -izeta * wv[b, i, L.V_KX2]          # I_x(yₙ)
-                    ws[b, i, L.S_E2W] = ws[b, i, L.S_BR]                   # I_ω(yₙ)
-                    wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * e
-                    ws[b, i, L.S_WS] = omega[b, i] + 0.5 * dt * ew
-                else:
-                    wv[b, i, L.V_XS] = x[b, i] + dt * e + 0.5 * dt * wv[b, i, L.V_V2]
-                    ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
-            else:
-                wv[b, i, L.V_XS] = x[b, i] + dt * e - 0.5 * dt * izeta * wv[b, i, L.V_KX2]
-                ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
+            if predictor:               # Y* = yₙ + (dt/2) E(yₙ)
+                wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * e
+                ws[b, i, L.S_WS] = omega[b, i] + 0.5 * dt * ew
+            else:                       # Y* = yₙ + dt E(Y) + (dt/2) I(yₙ), Y = yₙ (Euler) or Y2 (midpoint)
+                wv[b, i, L.V_XS] = x[b, i] + dt * e - 0.5 * dt * izeta * wv[b, i, L.V_V2]
+                ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
         else:
-            vs = wv[b, i, L.V_VS]
-            e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * vs + wv[b, i, L.V_KX2]
-            if ti.static(feats & L.F_TMID):
-                if s == 0:
-                    wv[b, i, L.V_V2] = -wv[b, i, L.V_KX2] - par[b, L.P_ETA1] * vs     # I_v(yₙ)
-                    ws[b, i, L.S_E2W] = ws[b, i, L.S_BR]                             # I_ω(yₙ)
-                    ws[b, i, L.S_M2] = ws[b, i, L.S_KM]                              # I_m(yₙ)
-                    wv[b, i, L.V_XS] = x[b, i]
-                    wv[b, i, L.V_VS] = v[b, i] + 0.5 * dt * e
-                    ws[b, i, L.S_WS] = omega[b, i] + 0.5 * dt * ew
-                    ws[b, i, L.S_MS] = spin[b, i] + 0.5 * dt * ws[b, i, L.S_NZ]
-                else:
-                    wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * v[b, i]
-                    wv[b, i, L.V_VS] = v[b, i] + dt * e + 0.5 * dt * wv[b, i, L.V_V2]
-                    ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
-                    ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_M2]
+            e = wv[b, i, L.V_KV] + par[b, L.P_ETA1] * wv[b, i, L.V_VS] + wv[b, i, L.V_KX2]
+            if predictor:
+                wv[b, i, L.V_XS] = x[b, i]
+                wv[b, i, L.V_VS] = v[b, i] + 0.5 * dt * e
+                ws[b, i, L.S_WS] = omega[b, i] + 0.5 * dt * ew
+                ws[b, i, L.S_MS] = spin[b, i] + 0.5 * dt * ws[b, i, L.S_NZ]
             else:
-                wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * vs
-                wv[b, i, L.V_VS] = v[b, i] + dt * e - 0.5 * dt * (wv[b, i, L.V_KX2] + par[b, L.P_ETA1] * vs)
-                ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_BR]
-                ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_KM]
+                wv[b, i, L.V_XS] = x[b, i] + 0.5 * dt * v[b, i]
+                wv[b, i, L.V_VS] = v[b, i] + dt * e - 0.5 * dt * wv[b, i, L.V_V2]
+                ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
+                ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_M2]
     implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats)
 
 
