@@ -109,9 +109,12 @@ def ring(dt, t_end, model="inertial", every=0.05, scheme="midpoint"):
     tw, wr, drift, closest = [], [], 0.0, np.inf
     t0 = time.perf_counter()
     for k in range(2, int(round(t_end / every)) + 1):
-        sim.advance_to(k * every)
+        try:
+            sim.advance_to(k * every)
+        except tr.BlowUpError:
+            return None, k * every, None, None, time.perf_counter() - t0     # the step failed near t = k·every
         d = sim.diagnostics()
-        if sim.failed or not np.isfinite(d["Tw"]):
+        if not np.isfinite(d["Tw"]):
             return None, k * every, None, None, time.perf_counter() - t0     # blew up near t = k·every
         drift = max(drift, abs(d["Lk"] - lk0))
         closest = min(closest, d["min_distance"] / (2.0 * sc.contact_radius))

@@ -48,23 +48,168 @@ def init_taichi(arch: str = "cpu") -> str:
         kwargs["offline_cache_file_path"] = cache
     with contextlib.redirect_stdout(io.StringIO()):   # ti.init prints its arch to stdout
         ti.init(arch=ti.gpu if use_gpu else ti.cpu, **kwargs)
+    if not os.environ.get("TAICHIROD_KERNEL_DEBUG"):
+        lean_frontend()
     _STATE["arch"] = "gpu" if use_gpu else "cpu"
     return _STATE["arch"]
 
 
+def lean_frontend() -> bool:
+    """Make Taichi's Python front end cheaper; returns whether it applied.
+
+    Taichi walks a kernel's Python AST in every process, even when its
+    compiled module comes from the offline cache, and every inlined
+    `ti.func` call is walked anew. Two costs of that walk do no work for a
+    run (measured on the implicit step's kernel: about half of the walk):
+    the source-position text it builds for every AST node (the source line
+    wrapped by `textwrap`, with a caret line under the node), kept only for
+    error messages, and re-reading each function's source at every call
+    site. The first keeps the file, line and function of each node (the
+    caret lines are dropped); the second reads a function's source once.
+    Set TAICHIROD_KERNEL_DEBUG=1 for Taichi's full messages. Applies to
+    Taichi 1.7 only (the internals it replaces), and is skipped otherwise."""
+    import ast
+    import textwrap
+
+    import taichi as ti
+    from taichi.lang import impl, kernel_impl
+    from taichi.lang.ast import ast_transformer_utils as utils
+
+    if tuple(ti.__version__[:2]) != (1, 7) or getattr(kernel_impl, "_taichirod_lean", False):
+        return getattr(kernel_impl, "_taichirod_lean", False)
+    original = kernel_impl._get_tree_and_ctx
+    sources = {}
+
+    def get_pos_info(self, node):
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
+
+    def get_tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features=None, args=None,
+                         ast_builder=None, is_real_function=False):
+        if not is_kernel and not is_real_function and ast_builder is not None:
+            # a ti.func inlined into a real function is built into that function, not the kernel
+            # (Taichi 1.7 takes the kernel's builder: any branch or loop in it then crashes)
+            ast_builder = impl.get_runtime().compiling_callable.ast_builder()
+        func = self.func
+        if func not in sources:
+            file = kernel_impl.getsourcefile(func)
+            src, start_lineno = kernel_impl.getsourcelines(func)
+            src = [textwrap.fill(line, tabsize=4, width=9999) for line in src]
+            sources[func] = (file, src, start_lineno, textwrap.dedent("\n".join(src)))
+        file, src, start_lineno, text = sources[func]
+        tree = ast.parse(text)
+        tree.body[0].decorator_list = []
+        global_vars = kernel_impl._get_global_vars(func)
+        if is_kernel or is_real_function:
+            for i in self.template_slot_locations:
+                global_vars[self.arguments[i].name] = args[i]
+        return tree, utils.ASTTransformerContext(
+            excluded_parameters=excluded_parameters, is_kernel=is_kernel, func=self, arg_features=arg_features,
+            global_vars=global_vars, argument_data=args, src=src, start_lineno=start_lineno, file=file,
+            ast_builder=ast_builder, is_real_function=is_real_function)
+
+    get_tree_and_ctx.__wrapped__ = original
+    utils.ASTTransformerContext.get_pos_info = get_pos_info
+    kernel_impl._get_tree_and_ctx = get_tree_and_ctx
+    kernel_impl._taichirod_lean = True
+    return True
+
+
 @contextlib.contextmanager
 def lean_compile():
-    """Compile the kernels launched inside without Taichi's advanced IR
-    optimisations. The implicit step is one large kernel: those passes take
-    ~25 s on it (superlinear in its size) and make it no faster (measured:
-    the same steps/s). The switch is read when a kernel is compiled, so the
-    other kernels (RK4 included, bit-for-bit) keep the default passes."""
+    """Compile the kernels launched inside with Taichi's advanced IR
+    optimisations but without its control-flow-graph pass. The implicit
+    step is one large kernel: the CFG pass is superlinear in its size
+    (≈ 30 s of a cold compile) and all of the IR passes off leave LLVM
+    twice the IR to turn into machine code at every process's first launch
+    (3.75 against 1.68 MB cached, twice the first-launch time). The switches
+    are read when a kernel is compiled, so the other kernels (RK4 included,
+    bit-for-bit) keep Taichi's default passes."""
     import taichi as ti
 
     cfg = ti.lang.impl.current_cfg()
-    old = cfg.advanced_optimization
-    cfg.advanced_optimization = False
+    old = cfg.advanced_optimization, cfg.cfg_optimization
+    cfg.advanced_optimization, cfg.cfg_optimization = True, False
     try:
         yield
     finally:
-        cfg.advanced_optimization = old
+        cfg.advanced_optimization, cfg.cfg_optimization = old
+
+
+class Launcher:
+    """Repeated launches of one kernel with the same arrays, at the cost of
+    the launch itself.
+
+    Taichi's Python launch path looks up the kernel's specialisation and sets
+    every argument at each call: ≈ 0.1–0.2 ms with eight arrays, more than a
+    small rod's step. Here the arrays are set once into a kept launch
+    context and each call sets only the scalar arguments. The first call
+    goes through Taichi (it compiles); later ones through the kept context.
+    `Launcher(kernel, args)`: `args` holds every argument in order (arrays
+    and template values) with None in each scalar's place. Falls back to the plain call where
+    Taichi's internals differ from the 1.7 ones it uses."""
+
+    def __init__(self, kernel, args):
+        self.kernel = kernel
+        self.args = tuple(args)
+        self.ready = None          # None: not built yet; False: plain calls only
+
+    def _full(self, scalars):
+        it = iter(scalars)
+        return tuple(next(it) if a is None else a for a in self.args)
+
+    def _build(self, full):
+        import taichi as ti
+        from taichi.lang import impl, kernel_impl
+        from taichi.types import primitive_types, template
+
+        if tuple(ti.__version__[:2]) != (1, 7):
+            return False
+        prim = self.kernel._primal
+        key = prim.ensure_compiled(*full)
+        t_kernel = prim.compiled_kernels[key]
+        ctx = t_kernel.make_launch_context()
+        slots, arrays, j = [], [], 0
+        for a, arg in zip(full, prim.arguments):
+            if isinstance(arg.annotation, template):
+                continue
+            if isinstance(a, ti.lang._ndarray.Ndarray):
+                arrays.append(((j,), a.arr))
+            elif id(arg.annotation) in primitive_types.real_type_ids:
+                slots.append((j, ctx.set_arg_float, float))
+            elif id(arg.annotation) in primitive_types.integer_type_ids:
+                slots.append((j, ctx.set_arg_int, int))
+            else:
+                return False
+            j += 1
+        if len(slots) != sum(a is None for a in self.args) or prim.has_print:
+            return False
+        ret = prim.return_type
+        if ret is not None and (len(ret) != 1 or ret[0] not in (ti.f64, ti.i32)):
+            return False
+        prog = impl.get_runtime().prog
+        self.ctx, self.slots, self.arrays, self.prog = ctx, slots, arrays, prog
+        self.data = prog.compile_kernel(prog.config(), prog.get_device_caps(), t_kernel)
+        self.ret = None if ret is None else (ctx.get_struct_ret_float if ret[0] == ti.f64 else ctx.get_struct_ret_int)
+        self.sync = kernel_impl.runtime_ops.sync
+        return True
+
+    def __call__(self, *scalars):
+        if not self.ready:
+            full = self._full(scalars)
+            out = self.kernel(*full)
+            if self.ready is None:
+                try:
+                    self.ready = self._build(full)
+                except Exception:  # noqa: BLE001 - Taichi's internals differ: keep the plain path
+                    self.ready = False
+            return out
+        ctx = self.ctx
+        for index, arr in self.arrays:        # set at every launch: a launch consumes them
+            ctx.set_arg_ndarray(index, arr)
+        for (j, setter, cast), value in zip(self.slots, scalars):
+            setter((j,), cast(value))
+        self.prog.launch_kernel(self.data, self.ctx)
+        if self.ret is None:
+            return None
+        self.sync()
+        return self.ret((0,))

@@ -20,7 +20,8 @@ from .integrators import rk4 as RK4
 from .integrators import stage as STG
 from .contact import cells_size, min_distance_rows
 from .initial import initial_centreline, initial_twist
-from .runtime import init_taichi, lean_compile
+from .errors import BlowUpError
+from .runtime import Launcher, init_taichi, lean_compile
 from .scene import AUTO, Scene, contact_dt_limit, drive, implicit_dt_max, stable_dt_estimate, turned
 
 # Above this many nodes the parallel kernels win on a CPU (a parallel loop
@@ -201,6 +202,7 @@ class Simulation:
         self.regrids = 0
         self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
         self._par_cache = None
+        self._clock = None          # the implicit kernels' returned time (NaN: a rod failed); None: read par
         par = np.stack([rod_parameters(sc) for sc in self.scenes])
         par[:, L.P_STREAM] = noise_streams(self.scenes)
         if self.implicit and not any(adaptive(sc) for sc in self.scenes):
@@ -220,6 +222,7 @@ class Simulation:
     def _alloc(self, n: int):
         self.contact = bool(self.scene.contact.enabled)
         self.feats = batch_features(self.scenes)
+        self._launchers = {}        # kernel → `Launcher` with these arrays
         self.n = n
         B = self.B
         self.x = ti.Vector.ndarray(3, ti.f64, shape=(B, n))
@@ -269,6 +272,7 @@ class Simulation:
     def _set_par(self, p: np.ndarray) -> None:
         self.par.from_numpy(p)
         self._par_cache = None
+        self._clock = None
 
     def _par_column(self, slot):
         return self._par_numpy()[:, slot]
@@ -277,6 +281,8 @@ class Simulation:
     def t(self) -> float:
         """Time reached by every rod of the batch."""
         if self.implicit:
+            if self._clock is not None and self._clock == self._clock:
+                return self._clock
             return float(self._par_column(L.P_T).min())
         return self.t0 + self._nsteps * self._dt
 
@@ -302,7 +308,24 @@ class Simulation:
     @property
     def failed(self) -> bool:
         """The adaptive step fell below its minimum (the run cannot go on)."""
-        return bool(self.implicit and self._par_column(L.P_FAIL).max() > 0)
+        if not self.implicit:
+            return False
+        if self._clock is not None:
+            return self._clock != self._clock
+        return bool(self._par_column(L.P_FAIL).max() > 0)
+
+    def failure(self) -> str:
+        """Why the run cannot go on (empty while it can): the rods whose
+        adaptive step fell below its floor, with their time and step."""
+        if not self.failed:
+            return ""
+        p = self._par_numpy()
+        bad = np.flatnonzero(p[:, L.P_FAIL] > 0)
+        which = "" if self.B == 1 else f"rod(s) {', '.join(str(int(b)) for b in bad[:8])}: "
+        b = int(bad[0])
+        return (f"{which}the adaptive step fell below its floor {p[b, L.P_DT_MIN]:.3g} at t = {p[b, L.P_T]:.6g} "
+                f"after {int(p[b, L.P_NREJ])} rejected attempts (the state blew up, or a force is too stiff "
+                f"for the step control: check the scene's contact, loads and run.rtol)")
 
     @property
     def h(self) -> float:
@@ -367,10 +390,13 @@ class Simulation:
                     IM.stage_parallel(*args, self.cells, s, self.closed, self.feats)
                 if IM.finish_parallel(*args, t_target, self.closed, self.feats) == 0:
                     break
-        elif self.B > 1 or self.arch == "gpu":
-            IM.advance_rods(*args, self.cells, t_target, max_attempts, self.closed, self.feats)
-        else:
-            IM.advance_serial(*args, self.cells, t_target, max_attempts, self.closed, self.feats)
+            self._clock = None
+            return
+        kernel = IM.advance_rods if (self.B > 1 or self.arch == "gpu") else IM.advance_serial
+        launch = self._launchers.get(kernel)
+        if launch is None:
+            launch = self._launchers[kernel] = Launcher(kernel, (*args, self.cells, None, None, self.closed, self.feats))
+        self._clock = launch(t_target, max_attempts)
 
     def steps_until(self, t: float) -> int:
         """RK4: the number of steps to time t (rounded)."""
@@ -397,9 +423,12 @@ class Simulation:
         return self.steps_until(t) == 0
 
     def advance_to(self, t: float, chunk: int = 2000):
-        """Advance to time t (RK4: rounded to a whole number of steps)."""
+        """Advance to time t (RK4: rounded to a whole number of steps).
+        Raises `BlowUpError` (with the cause) when the implicit step fails."""
         while not self.reached(t):
             self.advance(t, chunk)
+        if self.failed:
+            raise BlowUpError(self.failure())
 
     def sample_positions(self, t_eq: float, t_end: float, every: float) -> np.ndarray:
         """Advance to t_eq (the equilibration, discarded), then to t_end, and

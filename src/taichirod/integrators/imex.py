@@ -398,23 +398,37 @@ def exact_total_twist(omega: ti.template(), ws: ti.template(), par: ti.template(
 
 
 @ti.func
-def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+def _newton_sweep(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
                   feats: ti.template()):
+    """One Newton step of |e_j| = h on the stage positions V_XS."""
+    ne = n if ti.static(closed) else n - 1
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
+    for b, j in ti.ndrange((b0, b1), ne):
+        h = par[b, L.P_H]
+        le = ws[b, j, L.S_L]
+        ws[b, j, L.S_RHS] = 0.5 * (h * h - le * le) * ws[b, j, L.S_IL]
+    for b in range(b0, b1):
+        solve_lean(ws, par, b, n, closed)
+    for b, i in ti.ndrange((b0, b1), n):
+        wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
+
+
+@ti.func
+def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
+                  feats: ti.template(), serial: ti.template() = False):
     """Stage positions V_XS onto |e_j| = h (Newton steps of the mass-weighted
     tension matrix), then (inertial) the stage velocity V_VS onto
     t_j·(v_{j+1} − v_j) = r h (paper eq. 19). Leaves the edges of the projected
-    positions (V_T, S_L, S_IL)."""
+    positions (V_T, S_L, S_IL). `serial` (the caller's loops are serial): the
+    sweeps are a run-time loop, compiled once; the parallel kernels unroll
+    them (a loop at a kernel's top level would be the parallel one)."""
     ne = n if ti.static(closed) else n - 1
-    for _ in ti.static(range(NEWTON_SWEEPS)):
-        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
-        for b, j in ti.ndrange((b0, b1), ne):
-            h = par[b, L.P_H]
-            le = ws[b, j, L.S_L]
-            ws[b, j, L.S_RHS] = 0.5 * (h * h - le * le) * ws[b, j, L.S_IL]
-        for b in range(b0, b1):
-            solve_lean(ws, par, b, n, closed)
-        for b, i in ti.ndrange((b0, b1), n):
-            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
+    if ti.static(serial):
+        for _ in range(NEWTON_SWEEPS):
+            _newton_sweep(wv, ws, par, b0, b1, n, closed, feats)
+    else:
+        for _ in ti.static(range(NEWTON_SWEEPS)):
+            _newton_sweep(wv, ws, par, b0, b1, n, closed, feats)
     compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
     if ti.static(not (feats & L.F_OVERDAMPED)):
         for b, j in ti.ndrange((b0, b1), ne):
@@ -549,13 +563,13 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 
 @ti.func
 def implicit_stage(x: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
-                   closed: ti.template(), feats: ti.template()):
+                   closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
     """Y = Y* + τI(Y) with the geometric twist exact: motion first, projected onto
     the constraints, then the twist of the motion, then the twist waves
     (overdamped: the twist diffusion)."""
     linear_bending(wv, par, L.V_XS, L.V_KX2, b0, b1, n, closed, feats)
     solve_motion(wv, ws, par, b0, b1, n, closed, feats)
-    project_stage(wv, ws, par, b0, b1, n, closed, feats)
+    project_stage(wv, ws, par, b0, b1, n, closed, feats, serial)
     geometric_twist(x, wv, ws, par, b0, b1, n, closed)
     solve_twist(ws, par, b0, b1, n, closed, feats)
 
@@ -668,7 +682,7 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
                 wv[b, i, L.V_VS] = v[b, i] + dt * e - 0.5 * dt * wv[b, i, L.V_V2]
                 ws[b, i, L.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, L.S_E2W]
                 ws[b, i, L.S_MS] = spin[b, i] + dt * ws[b, i, L.S_NZ] + 0.5 * dt * ws[b, i, L.S_M2]
-    implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats)
+    implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats, serial)
 
 
 @ti.func
@@ -731,7 +745,7 @@ def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
     for b in range(b0, b1):
         c = GAMMA if s == 0 else 1.0
         par[b, L.P_H] = par[b, L.P_H0] * ti.exp(par[b, L.P_R] * c * par[b, L.P_DT_TRY])
-    implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats)
+    implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats, serial)
     if ti.static(closed):
         exact_total_twist(omega, ws, par, b0, b1, n, s)
 
@@ -940,21 +954,39 @@ def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.
         k += 1
 
 
+@ti.func
+def clock(par: ti.template()):
+    """The batch's time (its rods' least t), or NaN once a rod failed (its
+    step fell below P_DT_MIN): what `advance_serial` and `advance_rods` return."""
+    t = par[0, L.P_T]
+    failed = False
+    ti.loop_config(serialize=True)
+    for b in range(par.shape[0]):
+        t = ti.min(t, par[b, L.P_T])
+        if par[b, L.P_FAIL] != 0.0:
+            failed = True
+    if failed:
+        t = ti.math.nan
+    return t
+
+
 @ti.kernel
 def advance_serial(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                   t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), feats: ti.template()):
-    """Every rod to t_target (or max_attempts attempts each), every loop serial."""
+                   t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), feats: ti.template()) -> ti.f64:
+    """Every rod to t_target (or max_attempts attempts each), every loop serial; returns `clock`."""
     ti.loop_config(serialize=True)
     for b in range(x.shape[0]):
         attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, feats)
+    return clock(par)
 
 
 @ti.kernel
 def advance_rods(x: VEC2, v: VEC2, omega: SCA2, spin: SCA2, wv: VEC3, ws: SCA3, par: SCA2, cells: INT2,
-                 t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), feats: ti.template()):
+                 t_target: ti.f64, max_attempts: ti.i32, closed: ti.template(), feats: ti.template()) -> ti.f64:
     """The same with rods in parallel (one thread per rod, each with its own step)."""
     for b in range(x.shape[0]):
         attempts(x, v, omega, spin, wv, ws, par, cells, b, t_target, max_attempts, closed, feats)
+    return clock(par)
 
 
 @ti.kernel
