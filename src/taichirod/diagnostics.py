@@ -98,6 +98,77 @@ def curvature(x, closed) -> np.ndarray:
     return kb / vor
 
 
+# Up to this many nodes `min_distance` compares all pairs.
+_MIN_DISTANCE_BRUTE = 512
+# Half of the 26 neighbour cells (and the cell itself): each unordered pair of cells once.
+_HALF_CELLS = np.array([(dx, dy, dz) for dz in (-1, 0, 1) for dy in (-1, 0, 1) for dx in (-1, 0, 1)
+                        if (dz, dy, dx) >= (0, 0, 0)])
+
+
+def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a − b| row by row, summed as the kernels do: sqrt((dx² + dy²) + dz²)."""
+    d = a - b
+    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])
+
+
+def _arc_separation(i, j, n: int, closed: bool):
+    d = np.abs(i - j)
+    return np.minimum(d, n - d) if closed else d
+
+
+def min_distance(x, excl: int, closed: bool) -> float:
+    """Smallest |x_i − x_j| over node pairs more than `excl` apart along the
+    rod (|i − j|, or min(|i − j|, N − |i − j|) on a closed rod); inf when
+    there is no such pair. The same value as `contact.min_distance_rows`,
+    in NumPy (no kernel to compile): all pairs up to `_MIN_DISTANCE_BRUTE`
+    nodes; above, the pairs k = excl + 1 apart give an upper bound d₀, and
+    a grid of cells of side ≥ d₀ (sorted cell keys) yields every pair
+    closer than d₀: O(N · nodes per cell)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    n = len(x)
+    k = excl + 1
+    if n <= _MIN_DISTANCE_BRUTE or (k >= n if not closed else min(k, n - k) <= excl):
+        best = math.inf
+        idx = np.arange(n)
+        step = max(1, (1 << 18) // max(n, 1))
+        for lo in range(0, n, step):
+            i = idx[lo:lo + step, None]
+            ok = _arc_separation(i, idx[None, :], n, closed) > excl
+            if ok.any():
+                best = min(best, float(_distances(x[lo:lo + step, None, :], x[None, :, :])[ok].min()))
+        return best
+    bound = float(_distances(x[k:], x[:-k]).min())
+    if closed:
+        bound = min(bound, float(_distances(x[:k], x[n - k:]).min()))
+    if bound == 0.0:
+        return 0.0
+    lo = x.min(axis=0)
+    cell = max(bound, float(np.max(x.max(axis=0) - lo)) / 2.0 ** 20)    # ≤ 2^20 cells a side
+    c = np.floor((x - lo) / cell).astype(np.int64) + 1
+    key = c[:, 0] + (c[:, 1] << 21) + (c[:, 2] << 42)
+    order = np.argsort(key, kind="stable")
+    uniq, start, count = np.unique(key[order], return_index=True, return_counts=True)
+    best = bound
+    nodes = np.arange(n)
+    for off in _HALF_CELLS:
+        nk = key + (int(off[0]) + (int(off[1]) << 21) + (int(off[2]) << 42))
+        pos = np.minimum(np.searchsorted(uniq, nk), len(uniq) - 1)
+        cnt = np.where(uniq[pos] == nk, count[pos], 0)
+        total = int(cnt.sum())
+        if total == 0:
+            continue
+        i = np.repeat(nodes, cnt)
+        first = np.repeat(start[pos], cnt)
+        within = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        j = order[first + within]
+        ok = _arc_separation(i, j, n, closed) > excl
+        if not off.any():
+            ok &= i < j
+        if ok.any():
+            best = min(best, float(_distances(x[i[ok]], x[j[ok]]).min()))
+    return best
+
+
 def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: bool = False, units=None) -> dict:
     """All diagnostics columns of a snapshot (see `Simulation.snapshot`).
     Overdamped rods have no kinetic or spin energy (0); `units` (a

@@ -549,12 +549,12 @@ class Simulation:
         return self._min_distance(rod, int(self._par_numpy()[rod, L.P_CEXCL]))
 
     def _min_distance(self, rod: int, excl: int, cache: dict | None = None) -> float:
+        """`diagnostics.min_distance` of one rod (NumPy, no kernel to compile);
+        `cache` holds the positions of all rods, copied once per snapshot."""
         cache = {} if cache is None else cache
-        if excl not in cache:
-            cache[excl] = np.zeros((self.B, self.n))
-            min_distance_rows(self.x, excl, cache[excl], self.closed)
-        d = float(cache[excl][rod].min())
-        return math.inf if d >= 1e299 else d      # no pair beyond the exclusion (a very short rod)
+        if "x" not in cache:
+            cache["x"] = self.x.to_numpy()
+        return D.min_distance(cache["x"][rod], excl, self.closed)
 
     def forces(self, rod: int = 0) -> np.ndarray:
         """Node forces q (everything but tension) at the current state."""
