@@ -88,6 +88,26 @@ def signed_angle(u, w, axis):
 
 
 @ti.func
+def reference_twist(t0, t1, d0, d1):
+    """Reference twist at the vertex between edges 0 and 1 (unit tangents t0,
+    t1) with directors d0, d1: the angle from d0 transported to t1, to d1."""
+    return signed_angle(parallel_transport(t0, t1, d0), d1, t1)
+
+
+@ti.func
+def reference_twist_change_from(before, t0n, t1n, d0n, d1n):
+    """`reference_twist_change` from the reference twist `before` and the
+    transported directors d0n, d1n of the new tangents t0n, t1n."""
+    dm = reference_twist(t0n, t1n, d0n, d1n) - before
+    # each angle is in (−π, π]; the change over one step is far below π
+    if dm > ti.math.pi:
+        dm -= 2.0 * ti.math.pi
+    elif dm < -ti.math.pi:
+        dm += 2.0 * ti.math.pi
+    return dm
+
+
+@ti.func
 def reference_twist_change(t0, t1, t0n, t1n):
     """Change of the reference twist at the vertex between edges 0 and 1 when
     their unit tangents move from (t0, t1) to (t0n, t1n) with the directors
@@ -95,14 +115,5 @@ def reference_twist_change(t0, t1, t0n, t1n):
     κb·ė⁰/(2l⁰) + κb·ė¹/(2l¹) (`geometric_twist_rate` × h × dt)."""
     d0 = canonical_director(t0)
     d1 = canonical_director(t1)
-    d0n = parallel_transport(t0, t0n, d0)
-    d1n = parallel_transport(t1, t1n, d1)
-    before = signed_angle(parallel_transport(t0, t1, d0), d1, t1)
-    after = signed_angle(parallel_transport(t0n, t1n, d0n), d1n, t1n)
-    dm = after - before
-    # each angle is in (−π, π]; the change over one step is far below π
-    if dm > ti.math.pi:
-        dm -= 2.0 * ti.math.pi
-    elif dm < -ti.math.pi:
-        dm += 2.0 * ti.math.pi
-    return dm
+    return reference_twist_change_from(reference_twist(t0, t1, d0, d1), t0n, t1n,
+                                       parallel_transport(t0, t0n, d0), parallel_transport(t1, t1n, d1))

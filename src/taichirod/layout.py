@@ -43,12 +43,14 @@ V_V2 = 14    # stage-2 velocity (projected)
 V_B = 15     # right-hand side → solution of the banded velocity solve
 V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
 V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
-V_E = 18     # (unused: the lean evaluation forms the edge vectors e_j again from V_XS)
+V_T0 = 18    # unit tangent at the attempt's start yₙ (edges; implicit: the geometric twist)
 V_F = 19     # total node force q + tension forces (F_ENDS: the reactions of held nodes)
 # thermal noise (F_THERMAL)
 V_NZ = 20    # the step's random force on each node (isotropic part; nodes)
 V_FXE = 21   # ∂U_F/∂e_j of the Fixman potential (edges)
-NV = 22
+V_D0 = 22    # canonical director of V_T0 (edges)
+V_DN = 23    # V_D0 parallel-transported to the stage's tangent V_T (edges)
+NV = 24
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)
@@ -94,7 +96,8 @@ S_FB = 43
 S_FW = 44    # ∂U_F/∂c_v, c_v = t_{v−1}·t_v (vertices)
 S_FP = 45    # closed rods: T⁻¹e_0 and T⁻¹e_{n−1} (T: G without its corners)
 S_FQ = 46
-NS = 47
+S_REF0 = 47  # reference twist at yₙ (vertices; implicit: the geometric twist)
+NS = 48
 
 # per-rod parameters
 P_H = 0       # edge length h(t) at the start of the current step

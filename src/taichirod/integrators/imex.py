@@ -73,13 +73,14 @@ import taichi as ti
 from .. import banded as BD
 from .. import layout as L
 from .. import thermal as TH
-from ..elastic import reference_twist_change
+from ..elastic import canonical_director, parallel_transport, reference_twist, reference_twist_change_from
 from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, node_mass, solve_lean
 from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges_lean, evaluate_stage_lean
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
-NEWTON_SWEEPS = 3            # position projection after each stage (quadratic convergence)
+NEWTON_SWEEPS = 3            # position projection after each stage (quadratic convergence), at most
+NEWTON_ROUNDOFF = 8 * 2.0 ** -52   # a serial projection stops at |l² − h²|/h² < this × max|x|/h (8 ulps)
 GROW_MAX, SHRINK_MIN = 2.0, 0.2
 SAFETY = 0.9
 C_TWIST = 0.04               # stability constants, measured at η = 1 with margin 1.5 (README)
@@ -89,7 +90,7 @@ C_CURV_OD = 0.01
 SAFETY_OD = 0.4
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
 CEIL_DROP = 0.7
-CEIL_RELAX = 1.003
+CEIL_RELAX = 1.03           # per accepted step: back to a dropped ceiling in ≈ 12 steps
 
 
 @ti.func
@@ -361,18 +362,37 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
 
 
 @ti.func
+def start_frames(x: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1, n, closed: ti.template()):
+    """At an attempt's start yₙ: each edge's unit tangent and canonical
+    director (V_T0, V_D0) and each vertex's reference twist (S_REF0), which
+    both stages' `geometric_twist` measure their motion against."""
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange((b0, b1), ne):
+        t = (x[b, _wrap(j + 1, n, closed)] - x[b, j]).normalized()
+        wv[b, j, L.V_T0] = t
+        wv[b, j, L.V_D0] = canonical_director(t)
+    for b, i in ti.ndrange((b0, b1), n):
+        if ti.static(closed) or (i >= 1 and i <= n - 2):
+            im = _wrap(i - 1, n, closed)
+            ws[b, i, L.S_REF0] = reference_twist(wv[b, im, L.V_T0], wv[b, i, L.V_T0], wv[b, im, L.V_D0],
+                                                 wv[b, i, L.V_D0])
+
+
+@ti.func
 def geometric_twist(x: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
                     closed: ti.template()):
     """S_WS += (the reference-twist change from the step's start x to the stage
     positions, whose unit tangents are in V_T) / h: the geometric twist (paper
-    eq. 12) of the motion so far, exactly (implicit.md §3)."""
+    eq. 12) of the motion so far, exactly (implicit.md §3). The start's
+    tangents, directors and reference twist come from `start_frames`."""
+    ne = n if ti.static(closed) else n - 1
+    for b, j in ti.ndrange((b0, b1), ne):
+        wv[b, j, L.V_DN] = parallel_transport(wv[b, j, L.V_T0], wv[b, j, L.V_T], wv[b, j, L.V_D0])
     for b, i in ti.ndrange((b0, b1), n):
         if ti.static(closed) or (i >= 1 and i <= n - 2):
             im = _wrap(i - 1, n, closed)
-            ip = _wrap(i + 1, n, closed)
-            t0 = (x[b, i] - x[b, im]).normalized()
-            t1 = (x[b, ip] - x[b, i]).normalized()
-            dm = reference_twist_change(t0, t1, wv[b, im, L.V_T], wv[b, i, L.V_T])
+            dm = reference_twist_change_from(ws[b, i, L.S_REF0], wv[b, im, L.V_T], wv[b, i, L.V_T],
+                                             wv[b, im, L.V_DN], wv[b, i, L.V_DN])
             ws[b, i, L.S_GH] = dm
             ws[b, i, L.S_WS] += dm / par[b, L.P_H]
 
@@ -399,18 +419,32 @@ def exact_total_twist(omega: ti.template(), ws: ti.template(), par: ti.template(
 
 @ti.func
 def _newton_sweep(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
-                  feats: ti.template()):
-    """One Newton step of |e_j| = h on the stage positions V_XS."""
+                  feats: ti.template(), serial: ti.template() = False):
+    """One Newton step of |e_j| = h on the stage positions V_XS. `serial`
+    (one rod): no step when every |l_j² − h²|/h² is at round-off already
+    (below NEWTON_ROUNDOFF·max|x|/h: an edge vector is a difference of
+    positions); returns whether it stepped."""
     ne = n if ti.static(closed) else n - 1
     compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
+    worst = 0.0
+    extent = 0.0
     for b, j in ti.ndrange((b0, b1), ne):
         h = par[b, L.P_H]
         le = ws[b, j, L.S_L]
         ws[b, j, L.S_RHS] = 0.5 * (h * h - le * le) * ws[b, j, L.S_IL]
-    for b in range(b0, b1):
-        solve_lean(ws, par, b, n, closed)
-    for b, i in ti.ndrange((b0, b1), n):
-        wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
+        if ti.static(serial):
+            worst = ti.max(worst, ti.abs(h * h - le * le))
+            extent = ti.max(extent, ti.abs(wv[b, j, L.V_XS]).max())
+    stepped = True
+    if ti.static(serial):
+        h = par[b0, L.P_H]
+        stepped = worst >= NEWTON_ROUNDOFF * extent * h
+    if stepped:
+        for b in range(b0, b1):
+            solve_lean(ws, par, b, n, closed)
+        for b, i in ti.ndrange((b0, b1), n):
+            wv[b, i, L.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
+    return stepped
 
 
 @ti.func
@@ -420,12 +454,14 @@ def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
     tension matrix), then (inertial) the stage velocity V_VS onto
     t_j·(v_{j+1} − v_j) = r h (paper eq. 19). Leaves the edges of the projected
     positions (V_T, S_L, S_IL). `serial` (the caller's loops are serial): the
-    sweeps are a run-time loop, compiled once; the parallel kernels unroll
-    them (a loop at a kernel's top level would be the parallel one)."""
+    sweeps are a run-time loop, compiled once, that stops at round-off
+    (NEWTON_ROUNDOFF); the parallel kernels unroll all NEWTON_SWEEPS (a loop
+    at a kernel's top level would be the parallel one)."""
     ne = n if ti.static(closed) else n - 1
     if ti.static(serial):
         for _ in range(NEWTON_SWEEPS):
-            _newton_sweep(wv, ws, par, b0, b1, n, closed, feats)
+            if not _newton_sweep(wv, ws, par, b0, b1, n, closed, feats, True):
+                break
     else:
         for _ in ti.static(range(NEWTON_SWEEPS)):
             _newton_sweep(wv, ws, par, b0, b1, n, closed, feats)
@@ -581,6 +617,7 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     """Start an ARS(2,2,2) attempt: choose its step, load yₙ into the stage slots."""
     n = x.shape[1]
     begin_attempt(x, v, omega, spin, par, b0, b1, t_target, closed, feats)
+    start_frames(x, wv, ws, b0, b1, n, closed)
     if ti.static(feats & L.F_THERMAL):
         TH.draw_noise(wv, ws, par, b0, b1, n, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
