@@ -58,9 +58,10 @@ def factor(ws: ti.template(), b, n, a: ti.template(), bs: ti.template(), cs: ti.
 
 
 @ti.func
-def solve(ws: ti.template(), arr: ti.template(), s: ti.template(), b, n,
+def solve(ws: ti.template(), arr: ti.template(), s, b, n,
           d: ti.template(), l1: ti.template(), l2: ti.template()):
-    """arr[b, :, s] ← B⁻¹ arr[b, :, s] with the factors of `factor` (in place)."""
+    """arr[b, :, s] ← B⁻¹ arr[b, :, s] with the factors of `factor` (in place;
+    s a slot, fixed or chosen at run time)."""
     for i in range(1, n):
         y = arr[b, i, s] - ws[b, i - 1, l1] * arr[b, i - 1, s]
         if i >= 2:
@@ -90,25 +91,7 @@ def prepare_cyclic(ws: ti.template(), b, n, d: ti.template(), l1: ti.template(),
         for i in range(n):
             ws[b, i, z0 + k] = 0.0
         ws[b, p[k], z0 + k] = 1.0
-        _solve_slot(ws, b, n, d, l1, l2, z0 + k)
-
-
-@ti.func
-def _solve_slot(ws: ti.template(), b, n, d: ti.template(), l1: ti.template(), l2: ti.template(), s):
-    """`solve` for a scalar slot chosen at run time."""
-    for i in range(1, n):
-        y = ws[b, i, s] - ws[b, i - 1, l1] * ws[b, i - 1, s]
-        if i >= 2:
-            y -= ws[b, i - 2, l2] * ws[b, i - 2, s]
-        ws[b, i, s] = y
-    for i in range(n):
-        ws[b, i, s] = ws[b, i, s] / ws[b, i, d]
-    for k in range(1, n):
-        i = n - 1 - k
-        x = ws[b, i, s] - ws[b, i, l1] * ws[b, i + 1, s]
-        if i <= n - 3:
-            x -= ws[b, i, l2] * ws[b, i + 2, s]
-        ws[b, i, s] = x
+        solve(ws, ws, z0 + k, b, n, d, l1, l2)
 
 
 @ti.func

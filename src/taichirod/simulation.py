@@ -18,7 +18,7 @@ from . import layout as L
 from .integrators import imex as IM
 from .integrators import rk4 as RK4
 from .integrators import stage as STG
-from .contact import cells_size, min_distance_rows
+from .contact import cells_size
 from .initial import initial_centreline, initial_twist
 from .errors import BlowUpError
 from .runtime import Launcher, init_taichi, lean_compile

@@ -34,7 +34,8 @@ Woodbury correction of the two corner entries.
 import taichi as ti
 
 from . import layout as L
-from .tridiagonal import inv_mass_held, node_mass, node_tangent, wrap
+from .grid import node_mass, wrap
+from .tridiagonal import inv_mass_held, node_tangent
 
 _TWO_M53 = 1.0 / 9007199254740992.0      # 2⁻⁵³
 

@@ -16,16 +16,8 @@ loop; rods of a batch solve in parallel.
 import taichi as ti
 
 from . import layout as L
+from .grid import inv_mass, node_mass
 
-
-@ti.func
-def node_mass(h, i, n, closed: ti.template()):
-    """μ_i = h per node; an open rod's end nodes carry h/2."""
-    m = h
-    if ti.static(not closed):
-        if i == 0 or i == n - 1:
-            m = 0.5 * h
-    return m
 
 
 @ti.func
@@ -120,17 +112,6 @@ def constraint_force(wv: ti.template(), ws: ti.template(), b, i, n, closed: ti.t
 # multiplications only (`solve_lean`). Same algebra as `solve_rod`.
 
 
-@ti.func
-def wrap(i, n, closed: ti.template()):
-    """Index i (at most one step outside 0..n−1) wrapped around a closed rod."""
-    j = i
-    if ti.static(closed):
-        if j < 0:
-            j += n
-        elif j >= n:
-            j -= n
-    return j
-
 
 @ti.func
 def _next(j, ne, closed: ti.template()):
@@ -140,15 +121,6 @@ def _next(j, ne, closed: ti.template()):
             k -= ne
     return k
 
-
-@ti.func
-def _inv_mass(ih, i, n, closed: ti.template()):
-    """1/μ_i: 1/h, 2/h at an open rod's end nodes."""
-    m = ih
-    if ti.static(not closed):
-        if i == 0 or i == n - 1:
-            m = 2.0 * ih
-    return m
 
 
 @ti.func
@@ -171,7 +143,7 @@ def free_factor(par: ti.template(), b, i, n, feats: ti.template()):
 @ti.func
 def inv_mass_held(par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
     """1/μ_i, 0 at a held node: the response of a node to a force."""
-    return _inv_mass(par[b, L.P_IH], i, n, closed) * free_factor(par, b, i, n, feats)
+    return inv_mass(par[b, L.P_IH], i, n, closed) * free_factor(par, b, i, n, feats)
 
 
 @ti.func
@@ -195,7 +167,7 @@ def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
 def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.template(), feats: ti.template()):
     """M_i u: 1/μ_i (inertial: the acceleration of a force); overdamped, the
     resistive-force mobility (1/(ζ⊥μ_i))[u + (ζ⊥/ζ∥ − 1)(n·u)n], n the node tangent."""
-    r = u * _inv_mass(par[b, L.P_IH], i, n, closed)
+    r = u * inv_mass(par[b, L.P_IH], i, n, closed)
     if ti.static(feats & L.F_OVERDAMPED):
         r = r / par[b, L.P_ETA1]
         if ti.static(feats & L.F_ANISO):

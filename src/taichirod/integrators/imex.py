@@ -73,8 +73,9 @@ import taichi as ti
 from .. import banded as BD
 from .. import layout as L
 from .. import thermal as TH
-from ..elastic import canonical_director, parallel_transport, reference_twist, reference_twist_change_from
-from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, node_mass, solve_lean
+from ..grid import node_mass, valid_vertex, wrap
+from ..elastic import canonical_director, curvature_binormal, parallel_transport, reference_twist, reference_twist_change_from
+from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, solve_lean
 from .stage import INT2, SCA2, SCA3, VEC2, VEC3, compute_edges_lean, evaluate_stage_lean
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
@@ -102,28 +103,7 @@ def _tau(par: ti.template(), b, feats: ti.template()):
     return c * par[b, L.P_DT_TRY]
 
 
-@ti.func
-def _valid_vertex(v, n, closed: ti.template()):
-    """Vertex v carries a curvature (every vertex of a closed rod, the interior of an open one)."""
-    ok = True
-    if ti.static(not closed):
-        ok = v >= 1 and v <= n - 2
-    return ok
 
-
-@ti.func
-def _wrap(i, n, closed: ti.template()):
-    """Index i (one step outside at most) wrapped around a closed rod."""
-    j = i
-    if ti.static(closed):
-        if j < 0:
-            j += n
-        elif j >= n:
-            j -= n
-    return j
-
-
-# -- the linear bending operator (A/h³)·DᵀD --------------------------------------------
 
 @ti.func
 def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), dst: ti.template(), b0, b1, n,
@@ -131,16 +111,16 @@ def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), ds
     """wv[.., dst] = (A/h³)·DᵀD x / μ for x in wv[.., src] (an acceleration; 0 at a held node)."""
     for b, v in ti.ndrange((b0, b1), n):
         d = ti.Vector([0.0, 0.0, 0.0])
-        if _valid_vertex(v, n, closed):
-            d = (wv[b, _wrap(v - 1, n, closed), src] - 2.0 * wv[b, v, src] + wv[b, _wrap(v + 1, n, closed), src])
+        if valid_vertex(v, n, closed):
+            d = (wv[b, wrap(v - 1, n, closed), src] - 2.0 * wv[b, v, src] + wv[b, wrap(v + 1, n, closed), src])
         wv[b, v, L.V_D2] = d
     for b, i in ti.ndrange((b0, b1), n):
         h = par[b, L.P_H]
         s = -2.0 * wv[b, i, L.V_D2]
         if ti.static(closed) or i >= 1:
-            s += wv[b, _wrap(i - 1, n, closed), L.V_D2]
+            s += wv[b, wrap(i - 1, n, closed), L.V_D2]
         if ti.static(closed) or i <= n - 2:
-            s += wv[b, _wrap(i + 1, n, closed), L.V_D2]
+            s += wv[b, wrap(i + 1, n, closed), L.V_D2]
         wv[b, i, dst] = par[b, L.P_GINV] / (h * h * h) * s / node_mass(h, i, n, closed) * free_factor(par, b, i, n, feats)
 
 
@@ -151,7 +131,7 @@ def _dminus_spin(ws: ti.template(), par: ti.template(), b, i, n, h, slot: ti.tem
     next to a turned end the end edge's spin is the clamp's, Ω)."""
     r = 0.0
     if ti.static(closed) or (i >= 1 and i <= n - 2):
-        r = (ws[b, i, slot] - ws[b, _wrap(i - 1, n, closed), slot]) / h
+        r = (ws[b, i, slot] - ws[b, wrap(i - 1, n, closed), slot]) / h
     if ti.static(feats & L.F_ENDS):
         if i == 1 and par[b, L.P_TWC0] > 0.0:
             r = (ws[b, 1, slot] - par[b, L.P_DOM0]) / h
@@ -188,6 +168,20 @@ def _twist_coeffs(par: ti.template(), b, tau, h, feats: ti.template()):
 
 
 @ti.func
+def _factor(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(), d: ti.template(), l1: ti.template(),
+            l2: ti.template(), z: ti.template(), pc: ti.template(), c1, c2a, c2b):
+    """L D Lᵀ of the band matrix in S_BA, S_BB, S_BC into (d, l1, l2); a closed
+    rod's corner entries (`banded`: A[n−1,0], A[n−2,0], A[n−1,1]) into
+    par[pc..pc+2] and its Woodbury columns into z."""
+    BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, d, l1, l2)
+    if ti.static(closed):
+        par[b, pc] = c1
+        par[b, pc + 1] = c2a
+        par[b, pc + 2] = c2b
+        BD.prepare_cyclic(ws, b, n, d, l1, l2, z)
+
+
+@ti.func
 def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
     """Factor both implicit matrices of every rod whose (τ, h) changed."""
     for b, i in ti.ndrange((b0, b1), n):
@@ -196,9 +190,9 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
             a, beta = _motion_coeffs(par, b, tau, h, feats)
             # velocity system (1 + τη1)M + τ²(A/h³)DᵀD: Σ_v D_vi D_vj over the vertices v
-            vm = ti.cast(_valid_vertex(i - 1, n, closed), ti.f64)
-            v0 = ti.cast(_valid_vertex(i, n, closed), ti.f64)
-            vp = ti.cast(_valid_vertex(i + 1, n, closed), ti.f64)
+            vm = ti.cast(valid_vertex(i - 1, n, closed), ti.f64)
+            v0 = ti.cast(valid_vertex(i, n, closed), ti.f64)
+            vp = ti.cast(valid_vertex(i + 1, n, closed), ti.f64)
             ws[b, i, L.S_BA] = a * node_mass(h, i, n, closed) + beta * (vm + 4.0 * v0 + vp)
             ws[b, i, L.S_BB] = -2.0 * beta * (v0 + vp)
             ws[b, i, L.S_BC] = beta * vp
@@ -213,13 +207,8 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
         tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
-            BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_XD, L.S_XL1, L.S_XL2)
-            if ti.static(closed):
-                _, beta = _motion_coeffs(par, b, tau, h, feats)
-                par[b, L.P_XC] = -4.0 * beta
-                par[b, L.P_XC + 1] = beta
-                par[b, L.P_XC + 2] = beta
-                BD.prepare_cyclic(ws, b, n, L.S_XD, L.S_XL1, L.S_XL2, L.S_XZ)
+            _, beta = _motion_coeffs(par, b, tau, h, feats)
+            _factor(ws, par, b, n, closed, L.S_XD, L.S_XL1, L.S_XL2, L.S_XZ, L.P_XC, -4.0 * beta, beta, beta)
     for b, i in ti.ndrange((b0, b1), n):
         tau = _tau(par, b, feats)
         h = par[b, L.P_H]
@@ -248,13 +237,8 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
         tau = _tau(par, b, feats)
         h = par[b, L.P_H]
         if tau != par[b, L.P_FAC_TAU] or h != par[b, L.P_FAC_H]:
-            BD.factor(ws, b, n, L.S_BA, L.S_BB, L.S_BC, L.S_WD, L.S_WL1, L.S_WL2)
-            if ti.static(closed):
-                c, _ = _twist_coeffs(par, b, tau, h, feats)
-                par[b, L.P_WC] = -c
-                par[b, L.P_WC + 1] = 0.0
-                par[b, L.P_WC + 2] = 0.0
-                BD.prepare_cyclic(ws, b, n, L.S_WD, L.S_WL1, L.S_WL2, L.S_WZ)
+            c, _ = _twist_coeffs(par, b, tau, h, feats)
+            _factor(ws, par, b, n, closed, L.S_WD, L.S_WL1, L.S_WL2, L.S_WZ, L.P_WC, -c, 0.0, 0.0)
             par[b, L.P_FAC_TAU] = tau
             par[b, L.P_FAC_H] = h
 
@@ -349,7 +333,7 @@ def solve_twist(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.tem
         m = 0.0
         if ti.static(not (feats & L.F_OVERDAMPED)):
             if ti.static(closed) or i < ne:
-                dw = ws[b, _wrap(i + 1, n, closed), L.S_BR] - ws[b, i, L.S_BR]
+                dw = ws[b, wrap(i + 1, n, closed), L.S_BR] - ws[b, i, L.S_BR]
                 m = (ws[b, i, L.S_MS] + tau * dw / par[b, L.P_H]) / (1.0 + tau * par[b, L.P_ETA2])
             if ti.static(feats & L.F_ENDS):         # a turned end's edge spins with its clamp
                 if i == 0 and par[b, L.P_TWC0] > 0.0:
@@ -368,12 +352,12 @@ def start_frames(x: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1,
     both stages' `geometric_twist` measure their motion against."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), ne):
-        t = (x[b, _wrap(j + 1, n, closed)] - x[b, j]).normalized()
+        t = (x[b, wrap(j + 1, n, closed)] - x[b, j]).normalized()
         wv[b, j, L.V_T0] = t
         wv[b, j, L.V_D0] = canonical_director(t)
     for b, i in ti.ndrange((b0, b1), n):
         if ti.static(closed) or (i >= 1 and i <= n - 2):
-            im = _wrap(i - 1, n, closed)
+            im = wrap(i - 1, n, closed)
             ws[b, i, L.S_REF0] = reference_twist(wv[b, im, L.V_T0], wv[b, i, L.V_T0], wv[b, im, L.V_D0],
                                                  wv[b, i, L.V_D0])
 
@@ -390,7 +374,7 @@ def geometric_twist(x: ti.template(), wv: ti.template(), ws: ti.template(), par:
         wv[b, j, L.V_DN] = parallel_transport(wv[b, j, L.V_T0], wv[b, j, L.V_T], wv[b, j, L.V_D0])
     for b, i in ti.ndrange((b0, b1), n):
         if ti.static(closed) or (i >= 1 and i <= n - 2):
-            im = _wrap(i - 1, n, closed)
+            im = wrap(i - 1, n, closed)
             dm = reference_twist_change_from(ws[b, i, L.S_REF0], wv[b, im, L.V_T], wv[b, i, L.V_T],
                                              wv[b, im, L.V_DN], wv[b, i, L.V_DN])
             ws[b, i, L.S_GH] = dm
@@ -468,7 +452,7 @@ def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
     compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~L.F_OVERDAMPED)
     if ti.static(not (feats & L.F_OVERDAMPED)):
         for b, j in ti.ndrange((b0, b1), ne):
-            dv = wv[b, _wrap(j + 1, n, closed), L.V_VS] - wv[b, j, L.V_VS]
+            dv = wv[b, wrap(j + 1, n, closed), L.V_VS] - wv[b, j, L.V_VS]
             ws[b, j, L.S_RHS] = par[b, L.P_R] * par[b, L.P_H] - wv[b, j, L.V_T].dot(dv)
         for b in range(b0, b1):
             solve_lean(ws, par, b, n, closed)
@@ -481,7 +465,7 @@ def project_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
 @ti.func
 def _vertex_energy(e0, e1, h, ginv, w, omega0, weight):
     """Bending + twist energy of one vertex (numerics §2)."""
-    kb = 2.0 * e0.cross(e1) / (e0.norm() * e1.norm() + e0.dot(e1))
+    kb = curvature_binormal(e0, e1)
     return ginv * kb.dot(kb) / (2.0 * h) + 0.5 * h * weight * (w - omega0) ** 2
 
 
@@ -501,9 +485,9 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
         if ti.static(feats & L.F_BODY):          # the potential of the body force
             e -= node_mass(h, i, n, closed) * ti.Vector([par[b, L.P_FX], par[b, L.P_FY],
                                                          par[b, L.P_FZ]]).dot(wv[b, i, L.V_XS])
-        if _valid_vertex(i, n, closed):
-            e += _vertex_energy(wv[b, i, L.V_XS] - wv[b, _wrap(i - 1, n, closed), L.V_XS],
-                                wv[b, _wrap(i + 1, n, closed), L.V_XS] - wv[b, i, L.V_XS],
+        if valid_vertex(i, n, closed):
+            e += _vertex_energy(wv[b, i, L.V_XS] - wv[b, wrap(i - 1, n, closed), L.V_XS],
+                                wv[b, wrap(i + 1, n, closed), L.V_XS] - wv[b, i, L.V_XS],
                                 h, par[b, L.P_GINV], ws[b, i, L.S_WS], par[b, L.P_OMEGA0], 1.0)
         elif ti.static(not closed):
             w = 0.25 * h * (ws[b, i, L.S_WS] - par[b, L.P_OMEGA0]) ** 2
@@ -533,11 +517,11 @@ def stability_step(x: ti.template(), omega: ti.template(), par: ti.template(), b
     count = 0
     h = par[b, L.P_H]
     for i in range(n):
-        if _valid_vertex(i, n, closed):
+        if valid_vertex(i, n, closed):
             w2 += (omega[b, i] - par[b, L.P_OMEGA0]) ** 2
-            e0 = x[b, i] - x[b, _wrap(i - 1, n, closed)]
-            e1 = x[b, _wrap(i + 1, n, closed)] - x[b, i]
-            kb = 2.0 * e0.cross(e1) / (e0.norm() * e1.norm() + e0.dot(e1))
+            e0 = x[b, i] - x[b, wrap(i - 1, n, closed)]
+            e1 = x[b, wrap(i + 1, n, closed)] - x[b, i]
+            kb = curvature_binormal(e0, e1)
             k2 += kb.dot(kb) / (h * h)
             count += 1
     w2 /= ti.max(count, 1)
@@ -794,8 +778,8 @@ def _twist_diffusion(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.
     r = 0.0
     h = par[b, L.P_H]
     if ti.static(closed) or (i >= 1 and i <= n - 2):
-        r = (ws[b, _wrap(i + 1, n, closed), L.S_WS] - 2.0 * ws[b, i, L.S_WS]
-             + ws[b, _wrap(i - 1, n, closed), L.S_WS]) / (par[b, L.P_ZROT] * h * h)
+        r = (ws[b, wrap(i + 1, n, closed), L.S_WS] - 2.0 * ws[b, i, L.S_WS]
+             + ws[b, wrap(i - 1, n, closed), L.S_WS]) / (par[b, L.P_ZROT] * h * h)
     if ti.static(feats & L.F_ENDS):
         if i == 1 and par[b, L.P_TWC0] > 0.0:
             r = ((ws[b, 2, L.S_WS] - ws[b, 1, L.S_WS]) / (par[b, L.P_ZROT] * h) - par[b, L.P_DOM0]) / h
@@ -849,7 +833,7 @@ def _error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), w
         # with the tangents and factored matrix `project_stage` left)
         ne = n if ti.static(closed) else n - 1
         for b, j in ti.ndrange((b0, b1), ne):
-            de = wv[b, _wrap(j + 1, n, closed), L.V_B] - wv[b, j, L.V_B]
+            de = wv[b, wrap(j + 1, n, closed), L.V_B] - wv[b, j, L.V_B]
             ws[b, j, L.S_RHS] = -wv[b, j, L.V_T].dot(de) * par[b, L.P_IH] / par[b, L.P_ETA1]
         for b in range(b0, b1):
             solve_lean(ws, par, b, n, closed)

@@ -25,9 +25,10 @@ import taichi as ti
 from .. import contact as C
 from .. import layout as L
 from .. import thermal as TH
-from ..elastic import geometric_twist_rate, vertex_gradients
-from ..tridiagonal import (_inv_mass, constraint_force, factor_lean, free_factor, inv_mass_held, mobility, node_mass,
-                           node_tangent, row_t, solve_lean, solve_rod)
+from ..elastic import curvature_binormal, geometric_twist_rate, vertex_gradients
+from ..grid import inv_mass, node_mass, wrap
+from ..tridiagonal import (constraint_force, factor_lean, free_factor, inv_mass_held, mobility, node_tangent, row_t,
+                           solve_lean, solve_rod)
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
 VEC3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=3)
@@ -56,6 +57,18 @@ def compute_edges(wv: ti.template(), ws: ti.template(), b0, b1, n, closed: ti.te
 def solve_all(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template()):
     for b in range(b0, b1):
         solve_rod(wv, ws, b, n, stage_h(par, b, cdt), closed)
+
+
+@ti.func
+def end_force(par: ti.template(), b, i, n):
+    """The applied force on an end node of an open rod (P_EF0 at node 0, P_EF1
+    at node n−1; [ends]), zero on the other nodes."""
+    f = ti.Vector([0.0, 0.0, 0.0])
+    if i == 0:
+        f = ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
+    if i == n - 1:
+        f = ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
+    return f
 
 
 @ti.func
@@ -157,10 +170,7 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
         else:   # the paper's isotropic drag, exactly as it always was computed
             f -= par[b, L.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, L.V_VS]
         if ti.static(feats & L.F_ENDS):          # applied end forces (free ends; [ends])
-            if i == 0:
-                f += ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
-            if i == n - 1:
-                f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
+            f += end_force(par, b, i, n)
         wv[b, i, L.V_Q] = f
 
 
@@ -273,22 +283,11 @@ def evaluate_stage(wv: ti.template(), ws: ti.template(), par: ti.template(), cel
 # level, costs an integer division per node. Same arithmetic either way.
 
 
-@ti.func
-def _nb(i, n, d, closed: ti.template()):
-    """i + d (d = ±1) along the rod, wrapped on a closed rod."""
-    k = i + d
-    if ti.static(closed):
-        if k < 0:
-            k += n
-        elif k >= n:
-            k -= n
-    return k
-
 
 @ti.func
 def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
     """Edge j: l_j, 1/l_j, t_j stored; returns (e_j, l_j, 1/l_j, t_j)."""
-    e = wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS]
+    e = wv[b, wrap(j + 1, n, closed), L.V_XS] - wv[b, j, L.V_XS]
     le = e.norm()
     il = 1.0 / le
     t = e * il
@@ -325,14 +324,14 @@ def twist_rates_lean(ws: ti.template(), par: ti.template(), b, j, n, closed: ti.
     ih = par[b, L.P_IH]
     km = 0.0
     if ti.static(closed) or j < ne:
-        dw = (ws[b, _nb(j, n, 1, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih
+        dw = (ws[b, wrap(j + 1, n, closed), L.S_WS] - ws[b, j, L.S_WS]) * ih
         if ti.static(feats & L.F_OVERDAMPED):
             km = dw / par[b, L.P_ZROT]
         else:
             km = dw - par[b, L.P_ETA2] * ws[b, j, L.S_MS]
     kw = 0.0
     if ti.static(closed) or (j > 0 and j < n - 1):
-        jm = _nb(j, n, -1, closed)
+        jm = wrap(j - 1, n, closed)
         geo = 0.0
         m = 0.0
         mm = 0.0
@@ -353,10 +352,10 @@ def _vertex_grads(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i
     g0 = ti.Vector([0.0, 0.0, 0.0])
     g1 = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or (i > 0 and i < n - 1):
-        im = _nb(i, n, -1, closed)
+        im = wrap(i - 1, n, closed)
         xi = wv[b, i, L.V_XS]
         e0 = xi - wv[b, im, L.V_XS]                  # the edge vectors again (`_edge_lean`'s e)
-        e1 = wv[b, _nb(i, n, 1, closed), L.V_XS] - xi
+        e1 = wv[b, wrap(i + 1, n, closed), L.V_XS] - xi
         g0, g1 = _vertex_grads_from(ws, par, b, i, e0, e1, ws[b, im, L.S_L], ws[b, i, L.S_L], ws[b, im, L.S_IL],
                                     ws[b, i, L.S_IL])
     return g0, g1
@@ -401,17 +400,14 @@ def _node_force_from(wv: ti.template(), par: ti.template(), b, i, n, g1i, g0ip, 
         f += g1i + g0ip
     if ti.static(closed) or i > 0:           # edge i−1
         f -= g1im + g0i
-    mu = 1.0 / _inv_mass(par[b, L.P_IH], i, n, closed)
+    mu = 1.0 / inv_mass(par[b, L.P_IH], i, n, closed)
     if ti.static(feats & L.F_OVERDAMPED):
         if ti.static(feats & L.F_BODY):
             f += mu * ti.Vector([par[b, L.P_FX], par[b, L.P_FY], par[b, L.P_FZ]])
     else:
         f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, L.V_VS], closed, feats)
     if ti.static(feats & L.F_ENDS):          # applied end forces (free ends; [ends])
-        if i == 0:
-            f += ti.Vector([par[b, L.P_EF0], par[b, L.P_EF0 + 1], par[b, L.P_EF0 + 2]])
-        if i == n - 1:
-            f += ti.Vector([par[b, L.P_EF1], par[b, L.P_EF1 + 1], par[b, L.P_EF1 + 2]])
+        f += end_force(par, b, i, n)
     wv[b, i, L.V_Q] = f
     return f
 
@@ -419,14 +415,14 @@ def _node_force_from(wv: ti.template(), par: ti.template(), b, i, n, g1i, g0ip, 
 @ti.func
 def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
     """Node i: q_i from the stored G0, G1 of vertices i−1, i, i+1."""
-    _node_force_from(wv, par, b, i, n, wv[b, i, L.V_G1], wv[b, _nb(i, n, 1, closed), L.V_G0],
-                     wv[b, _nb(i, n, -1, closed), L.V_G1], wv[b, i, L.V_G0], closed, feats)
+    _node_force_from(wv, par, b, i, n, wv[b, i, L.V_G1], wv[b, wrap(i + 1, n, closed), L.V_G0],
+                     wv[b, wrap(i - 1, n, closed), L.V_G1], wv[b, i, L.V_G0], closed, feats)
 
 
 @ti.func
 def _edge_back(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
     """Edge j as `_edge_lean` stored it (e: the same difference again)."""
-    return (wv[b, _nb(j, n, 1, closed), L.V_XS] - wv[b, j, L.V_XS], ws[b, j, L.S_L], ws[b, j, L.S_IL],
+    return (wv[b, wrap(j + 1, n, closed), L.V_XS] - wv[b, j, L.V_XS], ws[b, j, L.S_L], ws[b, j, L.S_IL],
             wv[b, j, L.V_T])
 
 
@@ -587,7 +583,7 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
 def _tension_rhs_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, j, n, closed: ti.template(),
                       feats: ti.template()):
     """`_tension_rhs_from` with q loaded here."""
-    _tension_rhs_from(wv, ws, par, b, j, n, wv[b, j, L.V_Q], wv[b, _nb(j, n, 1, closed), L.V_Q], closed, feats)
+    _tension_rhs_from(wv, ws, par, b, j, n, wv[b, j, L.V_Q], wv[b, wrap(j + 1, n, closed), L.V_Q], closed, feats)
 
 
 @ti.func
@@ -595,7 +591,7 @@ def _tension_rhs_from(wv: ti.template(), ws: ti.template(), par: ti.template(), 
                       closed: ti.template(), feats: ti.template()):
     """Edge j's right-hand side of the tension system (S_RHS), from q_j, q_{j+1}."""
     r = par[b, L.P_R]
-    jp = _nb(j, n, 1, closed)
+    jp = wrap(j + 1, n, closed)
     t = wv[b, j, L.V_T]
     dq = (mobility(wv, par, b, jp, n, qjp, closed, feats)
           - mobility(wv, par, b, j, n, qj, closed, feats))
@@ -618,7 +614,7 @@ def _node_accel_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b
     if ti.static(closed) or i < ne:
         f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
     if ti.static(closed) or i > 0:
-        im = _nb(i, n, -1, closed)
+        im = wrap(i - 1, n, closed)
         f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
     if ti.static(feats & L.F_ENDS):
         wv[b, i, L.V_F] = f                  # at a held node: minus the support's reaction
@@ -781,7 +777,7 @@ def project_state(x: ti.template(), v: ti.template(), omega: ti.template(), wv: 
             ip = (i + 1) % n
             e0 = ws[b, im, L.S_L] * wv[b, im, L.V_T]
             e1 = ws[b, i, L.S_L] * wv[b, i, L.V_T]
-            kb = 2.0 * e0.cross(e1) / (e0.norm() * e1.norm() + e0.dot(e1))
+            kb = curvature_binormal(e0, e1)
             de0 = wv[b, i, L.V_KX] - wv[b, im, L.V_KX]
             de1 = wv[b, ip, L.V_KX] - wv[b, i, L.V_KX]
             omega[b, i] += geometric_twist_rate(kb, e0, e1, de0, de1, par[b, L.P_H])
