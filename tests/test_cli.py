@@ -485,6 +485,19 @@ def test_help_exits_zero(capsys):
     assert code == 0 and "--resume" in out and "--checkpoint-every" in out
 
 
+def test_version_prints_the_package_version_and_exits_zero(capsys):
+    import taichirod
+
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert taichirod.__version__ == pyproject["project"]["version"]
+    code, out, err = call(capsys, ["--version"])
+    assert code == 0 and err == ""
+    assert out.strip() == f"taichirod {taichirod.__version__}"
+    p = subprocess.run([sys.executable, "-m", "taichirod", "--version"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == f"taichirod {taichirod.__version__}", p.stderr
+
+
 # -- no overwriting -------------------------------------------------------------------------
 SMALL = """name = "small"
 [rod]

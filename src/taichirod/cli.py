@@ -130,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="taichirod", description="Dynamics of twisted elastic rods (Klapper 1996).",
                 epilog="exit codes: 0 success, 2 user error (bad scene or arguments), 3 the run blew up, "
                        "130/143 interrupted by SIGINT/SIGTERM (a checkpoint was written)")
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"taichirod {__version__}",
+                   help="print the package version and exit")
     sub = p.add_subparsers(dest="command", required=True)
 
     def scene_args(sp, optional=False):
