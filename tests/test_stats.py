@@ -98,7 +98,7 @@ def ring(n: int, f: int = 3, noise: float = 0.0, seed: int = 0) -> np.ndarray:
 @pytest.mark.parametrize("beta", [1e-4, 1e-2, 0.3, 1.0, 4.0, 20.0, 100.0])
 def test_discrete_joint_cos_matches_the_exponential_integral_form(beta):
     """<cos φ> = 1/D − 1 − β, D = 1 − β e^β E1(β) (exact); the closed form loses ~β·eps itself."""
-    special = pytest.importorskip("scipy.special")
+    from scipy import special        # in the `test` extra: this test runs, never skips
     d = 1.0 - beta * math.exp(beta) * special.exp1(beta)
     ref = 1.0 / d - 1.0 - beta
     got = stats.discrete_joint_cos(beta / 2.0, 1.0)   # β = 2 (A/kT) / h
