@@ -11,6 +11,8 @@
 * SIGKILL of the driver (with its embedded cluster) and a rerun: finished
   cases are not touched (mtimes), interrupted ones resume, the table equals
   an uninterrupted sweep's.
+* Rerunning a finished sweep against a running cluster (scheduler + one
+  worker) runs nothing and exits 0 at once.
 * Bad input exits 2 with one line per problem, no traceback, nothing written.
 * slow: the Zajac threshold Tw_c(Γ) = √3/Γ for five Γ from one sweep.
 """
@@ -372,6 +374,30 @@ def test_embedded_cluster_batches_equal_plain_runs_and_rerun_recomputes_nothing(
     again = again.to_dict("records") if hasattr(again, "to_dict") else again
     assert table_without_run_columns(again) == table_without_run_columns(rows)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+
+def test_rerun_of_a_finished_sweep_on_a_running_cluster_skips_every_case(tmp_path):
+    # a real `dask scheduler` and one `dask worker` on 127.0.0.1: a 2-case sweep sent with
+    # --scheduler finishes; the same command again finds every case finished and runs nothing
+    # (it used to wait for a worker without a client and fail: "no Dask worker joined", exit 2)
+    scene = write_ring(tmp_path, nodes=16, t_end=0.5, interval=0.25)
+    out = tmp_path / "sw"
+    with dask_cluster(tmp_path, n_workers=1) as (addr, _):
+        args = [str(scene), "--vary", "twist.total=1.5,1.6", "--set", 'run.integrator="rk4"',   # fewer kernels
+                "--scheduler", addr, "--out", str(out), "--quiet"]
+        r = sweep_cli(args, cwd=tmp_path, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert "2 done" in r.stdout, r.stdout
+        stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != "sweep.csv"}
+        t0 = time.perf_counter()
+        again = sweep_cli(args, cwd=tmp_path, timeout=120)
+        wall = time.perf_counter() - t0
+    assert again.returncode == 0, again.stderr
+    assert "2 done, 2 already finished" in again.stdout, again.stdout
+    assert again.stderr == ""
+    assert wall < 30.0, wall                                   # no wait for workers (it was 120 s)
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # nothing recomputed
+    assert [row["status"] for row in read_table(out)] == ["done", "done"]
 
 
 def _rows(path: Path) -> int:

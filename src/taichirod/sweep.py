@@ -1045,12 +1045,17 @@ def run_plan(plan: Plan, workers: int | None = None, scheduler: str | None = Non
     if todo:                            # connect first: an unreachable scheduler changes nothing on disk
         cl, cluster, owned = _connect(workers, scheduler, math.ceil(len(todo) / int(batch)), client)
     try:
-        if scheduler is not None and client is None:
+        # wait for a worker only when there is something to run: with every case finished no client
+        # was made (a rerun of a finished sweep must not fail, or wait, for want of workers)
+        if cl is not None and scheduler is not None and client is None:
             try:
                 cl.wait_for_workers(1, timeout=wait_for_workers_s)
-            except Exception:  # noqa: BLE001 - TimeoutError
+            except TimeoutError:
                 raise UserError(f"--scheduler {scheduler}: no Dask worker joined within "
                                 f"{wait_for_workers_s:.0f} s") from None
+            except Exception as exc:  # noqa: BLE001 - the scheduler went away (CommClosedError, ...)
+                raise UserError(f"--scheduler {scheduler}: lost the connection to the Dask scheduler "
+                                f"while waiting for a worker ({type(exc).__name__}: {_one_line(exc)})") from None
         _prepare_folder(plan, force)
     except BaseException:
         if owned:
