@@ -1007,6 +1007,15 @@ def _connect(workers: int | None, scheduler: str | None, n_tasks: int, client=No
     try:
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR)
+    except RuntimeError as exc:
+        main = sys.modules.get("__main__")
+        if getattr(main, "__file__", None) and "failed to start" in str(exc):
+            # the workers re-import the main module (multiprocessing spawn): a script calling
+            # taichirod.sweep at its top level starts the sweep again in every worker, which fails
+            raise UserError(f"sweep: the local Dask workers failed to start ({_one_line(exc)}); a script "
+                            f"that calls taichirod.sweep must call it under "
+                            f"if __name__ == \"__main__\": (Dask's worker processes import the script)") from None
+        raise
     finally:
         if old is not None:
             signal.signal(signal.SIGINT, old)
