@@ -22,7 +22,7 @@ from taichirod.cli import main  # noqa: E402
 from taichirod.output import read_diagnostics  # noqa: E402
 from taichirod.output import read_pvd  # noqa: E402
 from taichirod.render import (Frame, RodRenderer, _progress, check_panel_times, closed_tube,  # noqa: E402
-                              contact_radius, load_run, nearest_frames, panel_time_range, render_frame,
+                              contact_radius, load_run, nearest_frames, panel_time_range, panel_warning, render_frame,
                               rod_tube, run_style)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -283,6 +283,29 @@ def test_panel_grid(out, capsys):
             assert 0.005 < np.any(tile != 255, axis=2).mean() < 0.5
     assert np.any(img[2 * 160:] != 255)  # the strip
     assert nearest_frames(np.array([0.0, 0.5, 1.0]), [0.74, 0.76, -3, 9]) == [1, 2, 0, 2]
+
+
+def test_panel_warns_when_times_share_a_frame_or_have_none_near(out, tmp_path, capsys):
+    # frames every 0.5: 0.4, 0.55 and 0.75 all get the frame at t = 0.5 (three identical panels)
+    target = tmp_path / "panel.png"
+    assert main(["render", str(out), "--panel", "0.4,0.55,0.75", "--size", "120x100", "--output", str(target),
+                 "--quiet"]) == 0
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("taichirod: warning: --panel"), err
+    assert "share one frame" in lines[0] and "0.4 -> 0.5, 0.55 -> 0.5, 0.75 -> 0.5" in lines[0], lines[0]
+    assert target.is_file()
+    # distinct frames near every time: no warning
+    assert main(["render", str(out), "--panel", "0,1,2.2,3", "--size", "120x100", "--output",
+                 str(tmp_path / "ok.png"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    # a time with no frame within half an interval (a gap in the frames)
+    run = load_run(out)
+    run.times = np.array([0.0, 0.5, 2.0, 2.5, 3.0])
+    msg = panel_warning(run, [1.2, 2.5], nearest_frames(run.times, [1.2, 2.5]))
+    assert msg is not None and "no frame within half a frame interval (0.25) of t = 1.2" in msg, msg
+    assert "1.2 -> 0.5" in msg or "1.2 -> 2" in msg, msg
+    assert panel_warning(run, [0.5, 2.4], nearest_frames(run.times, [0.5, 2.4])) is None
 
 
 @pytest.mark.parametrize("times", ["0,4", "-0.3", "3.26,1", "1e9"])

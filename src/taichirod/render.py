@@ -28,7 +28,9 @@ through imageio-ffmpeg/libx264, gif through imageio's pillow plugin), a
 single frame (`--frame K` -> OUT/frame_KKKKK.png) and a panel of snapshots
 at chosen times, the nearest frame to each (`--panel t1,t2,...` ->
 OUT/panel.png, each panel labelled "t = ..."), like the paper's Figs. 4, 5
-and 8. With none of these options a movie OUT/movie.mp4 is written.
+and 8; one warning line on stderr names the frame times used when two
+requested times fall on the same frame or one has no frame within half a
+frame interval. With none of these options a movie OUT/movie.mp4 is written.
 `--output FILE.png` names the frame's or the panel's file. An existing
 output file is refused (exit code 2, nothing written) unless `--force`, as
 `taichirod run` refuses an existing output folder; files are written under
@@ -543,13 +545,42 @@ def movie_requirements() -> None:
 def panel_time_range(run: Run) -> tuple[float, float]:
     """Times --panel accepts: from half an output interval before the first frame to half one after
     the last (the interval: run.output_interval of OUT/scene.toml, else the median frame spacing)."""
+    half = 0.5 * panel_interval(run)
+    return float(run.times[0]) - half, float(run.times[-1]) + half
+
+
+def panel_interval(run: Run) -> float:
+    """The run's frame interval: run.output_interval of OUT/scene.toml, else the median frame spacing."""
     times = run.times
     r = run.scene.get("run") if isinstance(run.scene.get("run"), dict) else {}
     dt = r.get("output_interval")
     if not _positive(dt):
         dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.0
-    half = 0.5 * float(dt)
-    return float(times[0]) - half, float(times[-1]) + half
+    return float(dt)
+
+
+def panel_warning(run: Run, times, idx) -> str | None:
+    """One line saying which frames --panel uses, when the request is not what it gets: a requested
+    time with no frame within half a frame interval, or two requested times on the same frame
+    (e.g. --panel 0.4,0.55,0.75 on frames every 0.5: three panels of t = 0.5). None otherwise."""
+    times = [float(t) for t in times]
+    half = 0.5 * panel_interval(run)
+    tol = 1e-9 * max(1.0, *(abs(t) for t in times))
+    far = [t for t, k in zip(times, idx) if abs(float(run.times[k]) - t) > half + tol]
+    groups: dict[int, list] = {}
+    for t, k in zip(times, idx):
+        groups.setdefault(k, []).append(t)
+    shared = [ts for ts in groups.values() if len(ts) > 1]
+    if not far and not shared:
+        return None
+    used = ", ".join(f"{t:g} -> {float(run.times[k]):.6g}" for t, k in zip(times, idx))
+    why = []
+    if far:
+        why.append(f"no frame within half a frame interval ({half:g}) of t = {', '.join(f'{t:g}' for t in far)}")
+    for ts in shared:
+        why.append(f"t = {', '.join(f'{t:g}' for t in ts)} share one frame")
+    return (f"taichirod: warning: --panel: {'; '.join(why)} (frames every {2 * half:g}); "
+            f"frame times used: {used}")
 
 
 def check_panel_times(run: Run, times) -> None:
@@ -603,6 +634,9 @@ def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE,
         raise UserError("--panel: give at least one time, e.g. --panel 0,1,2.5")
     check_panel_times(run, times)
     idx = nearest_frames(run.times, times)
+    warning = panel_warning(run, times, idx)
+    if warning is not None:
+        print(warning, file=sys.stderr)
     frames = frames if frames is not None else _load_all(run, field_name, progress)
     style = run_style(frames, field_name, run.scene, radius, view)
     n = len(idx)
@@ -826,7 +860,8 @@ def register(subparsers) -> None:
                    help="write frame K (negative: from the end) to OUT/frame_KKKKK.png (or --output)")
     r.add_argument("--panel", default=None, metavar="T1,T2,...",
                    help="write a grid of snapshots at these times (nearest frame; within half an output "
-                        "interval of the run's time range) to OUT/panel.png (or --output)")
+                        "interval of the run's time range) to OUT/panel.png (or --output); warns, naming the "
+                        "frame times used, when two times share a frame")
     r.add_argument("--output", default=None, metavar="FILE.png",
                    help="the image file of --frame or --panel (default inside OUT, see above)")
     r.add_argument("--panel-out", default=None, help=argparse.SUPPRESS)  # older spelling of --output for a panel
