@@ -525,3 +525,112 @@ def test_bad_output_arguments_exit_2(out, tmp_path, capsys, monkeypatch, args, m
     err = capsys.readouterr().err
     assert err.startswith("taichirod: error: ") and message in err and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []  # refused before anything is read or written
+
+
+# --------------------------------------------------------------------------- camera, units, labels
+def _shrinking_ring(folder: Path, scene_toml: str | None = None, name: str = "shrink") -> Path:
+    """A synthetic run (no simulation): a ring of radius 1 at t = 0 shrinking to 0.15 at t = 1, like a
+    plasmid collapsing into a tangle; frames every 0.25."""
+    from taichirod.output import OutputWriter
+
+    w = OutputWriter(folder, name, closed=True)
+    if scene_toml is not None:
+        w.write_scene(scene_toml)
+    n = 48
+    s = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    for k, t in enumerate(np.linspace(0.0, 1.0, 5)):
+        r = 1.0 - 0.85 * t
+        x = np.c_[r * np.cos(s), r * np.sin(s), 0.1 * r * np.sin(2 * s)]
+        w.write_frame({"t": float(t), "x": x, "v": np.zeros((n, 3)), "omega": np.full(n, 1.0 + k),
+                       "tension": np.linspace(-1.0, 1.0, n), "curvature": np.full(n, 1.0 / r),
+                       "spin": np.zeros(n)})
+    w.close()
+    return folder
+
+
+def _rod_box_fraction(img: np.ndarray) -> tuple[float, float]:
+    """Width and height of the rod's non-background pixel box, as fractions of the rod region."""
+    rod = _rod_region(img)
+    ys, xs = np.nonzero(np.any(rod != 255, axis=2))
+    return (np.ptp(xs) + 1) / rod.shape[1], (np.ptp(ys) + 1) / rod.shape[0]
+
+
+def test_camera_follow_fits_the_last_frame_of_a_shrinking_rod(tmp_path, capsys):
+    run_dir = _shrinking_ring(tmp_path / "run")
+    fixed, follow = tmp_path / "fixed.png", tmp_path / "follow.png"
+    assert main(["render", str(run_dir), "--frame", "-1", "--size", f"{W}x{H}", "--output", str(fixed),
+                 "--quiet"]) == 0
+    assert main(["render", str(run_dir), "--frame", "-1", "--size", f"{W}x{H}", "--output", str(follow),
+                 "--camera", "follow", "--quiet"]) == 0
+    wf, hf = _rod_box_fraction(_png(fixed))
+    wt, ht = _rod_box_fraction(_png(follow))
+    # the whole run's box (the t = 0 ring) makes the final ring small; following, it fills the frame
+    assert max(wf, hf) < 0.4, (wf, hf)
+    assert max(wt, ht) >= 0.4, (wt, ht)
+    assert wt > 2.5 * wf, (wf, wt)
+    # the first frame is the whole run's box: both cameras frame it alike
+    run = load_run(run_dir)
+    frames = list(run.frames())
+    with RodRenderer(run_style(frames, "twist", run.scene, camera="follow"), (W, H)) as r:
+        first_follow = r.render(frames[0])
+    with RodRenderer(run_style(frames, "twist", run.scene), (W, H)) as r:
+        first_fixed = r.render(frames[0])
+    assert max(_rod_box_fraction(first_follow)) == pytest.approx(max(_rod_box_fraction(first_fixed)), abs=0.08)
+    with pytest.raises(Exception):
+        run_style(frames, "twist", run.scene, camera="orbit")
+    assert main(["render", str(run_dir), "--frame", "0", "--camera", "orbit"]) == 2
+
+
+def test_colour_bar_title_names_the_field_and_its_unit(tmp_path):
+    from taichirod.render import colorbar_title, field_display
+
+    run_dir = _shrinking_ring(tmp_path / "run")
+    run = load_run(run_dir)
+    frames = list(run.frames())
+    titles = {f: colorbar_title(run_style(frames, f, run.scene)) for f in ("twist", "tension", "curvature", "speed")}
+    assert titles == {"twist": "twist density (rad/length unit)", "tension": "tension (force unit)",
+                      "curvature": "curvature (1/length unit)", "speed": "speed (length/time unit)"}
+    # a [physical] scene (the DNA minicircle: ℓ = 18.2 nm): SI units with a prefix
+    import taichirod as tr
+
+    units = tr.load_scene(ROOT / "scenes" / "dna_minicircle.toml").units
+    scale, title = field_display("twist", units, peak=1.0)
+    assert title == "twist density (rad/nm)" and scale == pytest.approx(1e-9 / units.length_m)
+    scale, title = field_display("tension", units, peak=1.0)
+    assert title == "tension (pN)" and scale == pytest.approx(units.energy_length_Jm / units.length_m ** 2 * 1e12)
+    assert field_display("curvature", units, peak=1.0)[1] == "curvature (1/nm)"
+    assert field_display("speed", units, peak=1.0)[1] == "speed (mm/s)"
+
+
+def test_physical_scene_frames_are_labelled_with_physical_time(tmp_path):
+    import taichirod as tr
+    from taichirod.render import colorbar_title, time_label
+
+    scene = tr.load_scene(ROOT / "scenes" / "dna_minicircle.toml")
+    units = scene.units
+    tau = units.time_s                                     # 0.567 µs
+    assert time_label(1.5) == "t = 1.5"                    # model units
+    assert time_label(scene.run.t_end, units) == "t = 5 µs"
+    assert time_label(0.5, units) == f"t = {0.5 * tau * 1e9:.4g} ns"           # 283.4 ns
+    assert time_label(0.5, units, (1e-6, "µs")) == f"t = {0.5 * tau * 1e6:.4g} µs"
+    # a run folder of that scene: the renderer's labels use one unit for the run, and the colour bar SI
+    run_dir = _shrinking_ring(tmp_path / "run", scene.to_toml(), name=scene.name)
+    run = load_run(run_dir)
+    frames = list(run.frames())
+    style = run_style(frames, "twist", run.scene)
+    assert style.units is not None and style.units.time_s == pytest.approx(tau)
+    assert style.time_unit[1] == "µs" or style.time_unit[1] == "ns"
+    label = time_label(frames[-1].t, style.units, style.time_unit)
+    assert label.endswith(" " + style.time_unit[1]) and label.startswith("t = ")
+    assert colorbar_title(style) == "twist density (rad/nm)"
+    # the colour range is shown in those units: peak 5 rad/ℓ = 5/18.2 rad/nm
+    assert style.clim[1] == pytest.approx(5.0 * 1e-9 / units.length_m)
+    with RodRenderer(style, (W, H)) as r:                    # and it renders
+        img = r.render(frames[-1])
+    assert np.any(_rod_region(img) != 255)
+
+
+def test_default_panel_size_is_large_enough():
+    from taichirod.render import DEFAULT_PANEL_SIZE
+
+    assert DEFAULT_PANEL_SIZE[0] >= 500 and DEFAULT_PANEL_SIZE[1] >= 400

@@ -8,13 +8,20 @@ coloured by one field:
     curvature -> point data `curvature`
     speed     -> |`velocity`|
 
+The colour bar names the field and its unit: model units (rad/length unit,
+...), or for a scene with a [physical] section SI units with a prefix
+(twist density in rad/nm, tension in pN, ...), whose frames are labelled
+with the physical time (t = 2.5 µs) instead of the model time.
+
 What stays fixed over the whole run, so frames can be compared and a movie
 does not flicker:
   * the colour range (min..max of the field over every frame; a signed field
     (twist, tension) whose negative and positive parts both reach 2% of its
     peak gets a symmetric range -M..M and a diverging map, else viridis),
   * the camera (framing the bounding box of every frame, grown by the tube
-    radius; a fixed oblique, top or side view),
+    radius; a fixed oblique, top or side view); `--camera follow` fits each
+    frame to its own rod instead (a rod that shrinks into a tangle, like the
+    plasmid, then fills the picture to the end),
   * the tube radius: `--radius`, else the filament radius `contact.radius`
     from OUT/scene.toml when that scene has a [contact] section with
     `enabled = true` ("auto" = 2.5 edge lengths at t = 0, as the scene
@@ -72,6 +79,12 @@ FIELDS = {
     "curvature": ("curvature", "curvature", False),
     "speed": ("velocity", "speed", False),
 }
+# the colour bar's unit: in model units (the scene's length unit, C = 1 and its time unit), and the
+# SI base unit of a [physical] scene (the values are shown converted, with a prefix chosen per run)
+MODEL_UNITS = {"twist": "rad/length unit", "tension": "force unit", "curvature": "1/length unit",
+               "speed": "length/time unit"}
+SI_UNITS = {"twist": "rad/m", "tension": "N", "curvature": "1/m", "speed": "m/s"}
+CAMERAS = ("run", "follow")
 VIEWS = {
     # camera direction (from the focal point towards the eye) and view-up
     "oblique": ((0.5, -1.0, 0.8), (0.0, 0.0, 1.0)),
@@ -79,7 +92,7 @@ VIEWS = {
     "side": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
 }
 DEFAULT_SIZE = (800, 600)
-DEFAULT_PANEL_SIZE = (400, 360)
+DEFAULT_PANEL_SIZE = (560, 480)      # per panel: a 4-column panel is 2240 px wide
 RADIUS_FRACTION = 0.01
 BACKGROUND = "white"
 FOREGROUND = "black"
@@ -242,6 +255,15 @@ class Style:
     bounds: np.ndarray          # (3, 2) min/max per axis, tube radius included
     view: str = "oblique"
     n_sides: int = 20
+    camera: str = "run"         # "run": framing every frame's bounding box; "follow": each frame's own
+    scale: float = 1.0          # shown value = scale × the VTU field (a [physical] scene: SI with a prefix)
+    title: str = ""             # the colour bar's title, with its unit
+    units: object = None        # units.Units of a [physical] scene, or None
+    time_unit: tuple = (1.0, "")  # (seconds per shown unit, its name) of a [physical] scene's time label
+
+    def values(self, frame: "Frame") -> np.ndarray:
+        v = frame.scalar(self.field)
+        return v * self.scale if self.scale != 1.0 else v
 
 
 def nearest_frames(times: np.ndarray, wanted) -> list[int]:
@@ -250,10 +272,69 @@ def nearest_frames(times: np.ndarray, wanted) -> list[int]:
     return [int(np.argmin(np.abs(times - float(t)))) for t in wanted]
 
 
+def scene_units(scene: dict):
+    """The `units.Units` of a run's scene.toml with a [physical] section, else None (read defensively:
+    a scene.toml that does not convert draws in model units)."""
+    import copy
+
+    if not isinstance(scene, dict) or not isinstance(scene.get("physical"), dict):
+        return None
+    from .units import convert
+
+    try:
+        return convert(copy.deepcopy(scene))
+    except Exception:  # noqa: BLE001 - a broken or foreign scene.toml: model units
+        return None
+
+
+SI_PREFIXES = ((1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n"), (1e-12, "p"), (1e-15, "f"))
+
+
+def si_prefix(x: float) -> tuple[float, str]:
+    """(factor, prefix) with 1 <= |x|/factor < 1000 (k down to f; 1 for 0 or non-finite x)."""
+    x = abs(float(x))
+    if not (math.isfinite(x) and x > 0):
+        return 1.0, ""
+    for f, p in SI_PREFIXES:
+        if x >= f * (1 - 1e-12):
+            return f, p
+    return SI_PREFIXES[-1]
+
+
+def field_display(field_name: str, units, peak: float = 1.0) -> tuple[float, str]:
+    """(scale, colour-bar title) of a field: the name and its unit; a [physical] scene's values in SI
+    (twist density in rad/m, tension in N, curvature in 1/m, speed in m/s), the prefix chosen so that
+    the run's peak |value| `peak` (in model units) reads 1..1000 (e.g. rad/nm is 1e9 rad/m: "rad/nm")."""
+    name = FIELDS[field_name][1]
+    if units is None:
+        return 1.0, f"{name} ({MODEL_UNITS[field_name]})"
+    ell, tau, c = units.length_m, units.time_s, units.energy_length_Jm
+    si = {"twist": 1.0 / ell, "tension": c / ell ** 2, "curvature": 1.0 / ell, "speed": ell / tau}[field_name]
+    unit = SI_UNITS[field_name]
+    if field_name in ("twist", "curvature"):           # per length: the prefix goes on the length
+        f, p = si_prefix(1.0 / (abs(peak) * si) if peak else ell)
+        return si * f, f"{name} ({unit.replace('/m', f'/{p}m')})"
+    f, p = si_prefix(abs(peak) * si if peak else si)
+    return si / f, f"{name} ({p}{unit})"
+
+
+def time_label(t: float, units=None, time_unit: tuple | None = None) -> str:
+    """The time shown on a frame: model time `t = 1.5`; a [physical] scene (`units`) its physical
+    time in seconds, `t = 2.5 µs` (time_unit = (seconds per shown unit, name): one unit for a whole
+    run, so the label does not change prefix mid-movie; default from t itself)."""
+    if units is None:
+        return f"t = {t:.4g}"
+    seconds = float(t) * units.time_s
+    f, name = time_unit if time_unit is not None else (lambda fp: (fp[0], f"{fp[1]}s"))(si_prefix(seconds))
+    return f"t = {seconds / f:.4g} {name}"
+
+
 def run_style(frames: list[Frame], field_name: str, scene: dict, radius: float | None = None,
-              view: str = "oblique") -> Style:
+              view: str = "oblique", camera: str = "run") -> Style:
     lo = np.min([f.points.min(axis=0) for f in frames], axis=0)
     hi = np.max([f.points.max(axis=0) for f in frames], axis=0)
+    if camera not in CAMERAS:
+        raise UserError(f"--camera {camera}: expected one of {', '.join(CAMERAS)}")
     if radius is not None and not _positive(radius):
         raise UserError(f"--radius {radius}: expected a positive number")
     if radius is None:
@@ -274,7 +355,19 @@ def run_style(frames: list[Frame], field_name: str, scene: dict, radius: float |
         pad = max(abs(vmax), 1.0) * 1e-6
         vmin, vmax = vmin - pad, vmax + pad
     bounds = np.stack([lo - radius, hi + radius], axis=1)
-    return Style(field=field_name, clim=(vmin, vmax), cmap=cmap, radius=float(radius), bounds=bounds, view=view)
+    units = scene_units(scene)
+    scale, title = field_display(field_name, units, max(abs(vmin), abs(vmax)))
+    time_unit = (1.0, "")
+    if units is not None:
+        f, p = si_prefix(max(abs(f.t) for f in frames) * units.time_s)
+        time_unit = (f, f"{p}s")
+    return Style(field=field_name, clim=(vmin * scale, vmax * scale), cmap=cmap, radius=float(radius), bounds=bounds,
+                 view=view, camera=camera, scale=scale, title=title, units=units, time_unit=time_unit)
+
+
+def frame_bounds(frame: Frame, radius: float) -> np.ndarray:
+    """(3, 2) min/max per axis of one frame, grown by the tube radius (`--camera follow`)."""
+    return np.stack([frame.points.min(axis=0) - radius, frame.points.max(axis=0) + radius], axis=1)
 
 
 # --------------------------------------------------------------------------- pyvista
@@ -321,7 +414,7 @@ def rod_tube(pv, frame: Frame, style: Style):
 
     An open rod: pyvista's tube filter, capped at both ends. A closed rod: `closed_tube`, a periodic
     surface with no boundary (the filter would treat node 0 as two open ends: a seam there)."""
-    values = frame.scalar(style.field)
+    values = style.values(frame)
     if frame.closed:
         tube = closed_tube(pv, frame.points, values, style.radius, style.n_sides)
     else:
@@ -411,10 +504,12 @@ class RodRenderer:
         self._text = None
         self._set_camera()
 
-    # camera framing the bounding box of all frames (its 8 corners), leaving room for the colour bar
-    def _set_camera(self):
+    # camera framing the bounding box of all frames (its 8 corners), or with --camera follow the
+    # frame's own, leaving room for the colour bar
+    def _set_camera(self, bounds=None):
         st = self.style
-        lo, hi = st.bounds[:, 0], st.bounds[:, 1]
+        bounds = st.bounds if bounds is None else bounds
+        lo, hi = bounds[:, 0], bounds[:, 1]
         centre = 0.5 * (lo + hi)
         size = max(float(np.linalg.norm(hi - lo)), 1e-12)
         d, up = VIEWS[st.view]
@@ -451,9 +546,14 @@ class RodRenderer:
         st = self.style
         kw = {}
         if self._colorbar:
-            kw["scalar_bar_args"] = dict(title=FIELDS[st.field][1], vertical=True, position_x=0.85,
+            # the title on two lines (the field, its unit), its font small enough for the longer line to
+            # fit the strip right of the rod (about 0.23 of the width, centred on the bar)
+            title = colorbar_title(st).replace(" (", "\n(", 1)
+            longest = max(len(line) for line in title.splitlines())
+            title_fs = max(6, min(round(1.6 * self.font_size), int(0.23 * self.size[0] / (0.58 * longest))))
+            kw["scalar_bar_args"] = dict(title=title, vertical=True, position_x=0.85,
                                          position_y=0.10, width=0.07, height=0.72, n_labels=5, fmt="%.3g",
-                                         color=FOREGROUND, title_font_size=round(1.6 * self.font_size),
+                                         color=FOREGROUND, title_font_size=title_fs,
                                          label_font_size=round(1.4 * self.font_size))
         self._actor = self.plotter.add_mesh(self.mesh, scalars="value", clim=st.clim, cmap=st.cmap,
                                             smooth_shading=True, show_scalar_bar=self._colorbar,
@@ -467,8 +567,10 @@ class RodRenderer:
         self.mesh.copy_from(tube)
         self.mesh.set_active_scalars("value")
         self._ensure_actor()
-        self._text.SetInput(label if label is not None else time_label(frame.t))
-        self._set_camera()  # pyvista may reset the camera on the first render; keep ours
+        self._text.SetInput(label if label is not None else time_label(frame.t, self.style.units,
+                                                                        self.style.time_unit))
+        # pyvista may reset the camera on the first render; keep ours
+        self._set_camera(frame_bounds(frame, self.style.radius) if self.style.camera == "follow" else None)
         self.plotter.render()
         img = self.plotter.screenshot(None, return_img=True, transparent_background=False)
         return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
@@ -486,9 +588,18 @@ class RodRenderer:
                                         position_y=0.1, width=0.6, height=0.8, n_labels=5, fmt="%.3g",
                                         color=FOREGROUND, title_font_size=fs, label_font_size=fs))
         # the field's name left of the bar (a title above it would collide with the middle label)
-        p.add_text(FIELDS[st.field][1], position=(0.02, 0.3), viewport=True, font_size=self.font_size,
-                   color=FOREGROUND)
+        text = p.add_text(colorbar_title(st).replace(" (", "\n(", 1), position=(0.02, 0.2), viewport=True,
+                          font_size=self.font_size, color=FOREGROUND)
         p.render()
+        # a narrow strip (one column): the bar starts right of the text, not under it
+        box = [0.0] * 4
+        text.GetBoundingBox(p.renderer, box)
+        left = box[1] / float(width) + 0.03
+        if left > 0.25:
+            for bar in p.scalar_bars.values():
+                bar.SetPosition(min(left, 0.6), 0.1)
+                bar.SetWidth(max(0.3, 0.95 - min(left, 0.6)))
+            p.render()
         img = np.array(p.screenshot(None, return_img=True, transparent_background=False))[..., :3]
         p.close()
         p.deep_clean()
@@ -509,8 +620,9 @@ class RodRenderer:
         self.close()
 
 
-def time_label(t: float) -> str:
-    return f"t = {t:.4g}"
+def colorbar_title(style: Style) -> str:
+    """What the colour bar shows and its unit, e.g. "twist density (rad/length unit)"."""
+    return style.title or field_display(style.field, style.units)[1]
 
 
 # --------------------------------------------------------------------------- outputs
@@ -610,11 +722,12 @@ def refuse_existing_file(path: Path, force: bool) -> None:
 
 
 def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path=None, radius=None,
-                 view="oblique", run: Run | None = None, frames=None, progress: bool = True) -> Path:
+                 view="oblique", run: Run | None = None, frames=None, progress: bool = True,
+                 camera: str = "run") -> Path:
     run = run or load_run(out)
     k = frame_index(run, k)
     frames = frames if frames is not None else _load_all(run, field_name, progress)
-    style = run_style(frames, field_name, run.scene, radius, view)
+    style = run_style(frames, field_name, run.scene, radius, view, camera)
     r = RodRenderer(style, size)
     try:
         img = r.render(frames[k])
@@ -627,7 +740,7 @@ def render_frame(out, k: int, field_name: str = "twist", size=DEFAULT_SIZE, path
 
 def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE, cols: int | None = None,
                  path=None, radius=None, view="oblique", run: Run | None = None, frames=None,
-                 progress: bool = True) -> Path:
+                 progress: bool = True, camera: str = "run") -> Path:
     run = run or load_run(out)
     times = list(times)
     if not times:
@@ -638,7 +751,7 @@ def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE,
     if warning is not None:
         print(warning, file=sys.stderr)
     frames = frames if frames is not None else _load_all(run, field_name, progress)
-    style = run_style(frames, field_name, run.scene, radius, view)
+    style = run_style(frames, field_name, run.scene, radius, view, camera)
     n = len(idx)
     cols = cols or math.ceil(math.sqrt(n))
     if cols < 1:
@@ -667,7 +780,8 @@ def render_panel(out, times, field_name: str = "twist", size=DEFAULT_PANEL_SIZE,
 
 
 def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, fps: float = 20.0, stride: int = 1,
-                 radius=None, view="oblique", progress: bool = True, run: Run | None = None, frames=None) -> Path:
+                 radius=None, view="oblique", progress: bool = True, run: Run | None = None, frames=None,
+                 camera: str = "run") -> Path:
     run = run or load_run(out)
     path = Path(path) if path else run.out / "movie.mp4"
     ext = path.suffix.lower()
@@ -680,7 +794,7 @@ def render_movie(out, path=None, field_name: str = "twist", size=DEFAULT_SIZE, f
     if ext == ".mp4" and (size[0] % 2 or size[1] % 2):
         raise UserError(f"--size {size[0]}x{size[1]}: an mp4 (yuv420p) needs an even width and height")
     frames = frames if frames is not None else _load_all(run, field_name, progress)
-    style = run_style(frames, field_name, run.scene, radius, view)
+    style = run_style(frames, field_name, run.scene, radius, view, camera)
     chosen = list(range(0, len(frames), stride))
     try:
         import imageio.v2 as iio2
@@ -795,8 +909,8 @@ def cmd_render(args) -> int:
             refuse_existing_file(p, args.force)  # before any frame is read or file written
     progress = not args.quiet
     frames = _load_all(run, field_name, progress)
-    common = dict(field_name=field_name, radius=args.radius, view=args.view, run=run, frames=frames,
-                  progress=progress)
+    common = dict(field_name=field_name, radius=args.radius, view=args.view, camera=args.camera, run=run,
+                  frames=frames, progress=progress)
     written = []
     if frame_path is not None:
         size = parse_size(args.size) if args.size else DEFAULT_SIZE
@@ -877,6 +991,10 @@ def register(subparsers) -> None:
                         "edge lengths, else "
                         f"{RADIUS_FRACTION:g} x the diagonal of the bounding box of all frames)")
     r.add_argument("--view", default="oblique", choices=list(VIEWS), help="camera direction (default oblique)")
+    r.add_argument("--camera", default="run", choices=list(CAMERAS),
+                   help="framing: 'run' (default) one camera fitted to the bounding box of every frame (frames "
+                        "compare, a movie holds still); 'follow' fits each frame (or panel) to its own rod, "
+                        "e.g. a plasmid whose final tangle is small beside its starting circle")
     r.add_argument("--fps", type=float, default=20.0, help="movie frames per second (default 20)")
     r.add_argument("--stride", type=int, default=1, help="movie: use every N-th frame (default 1)")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
