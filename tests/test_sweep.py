@@ -376,6 +376,48 @@ def test_embedded_cluster_batches_equal_plain_runs_and_rerun_recomputes_nothing(
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 
+def test_default_workers_leave_a_core_to_the_driver(monkeypatch, capsys):
+    import importlib
+
+    from taichirod.cli import build_parser
+
+    S = importlib.import_module("taichirod.sweep")      # the module (taichirod.sweep is also the function)
+
+    # measured on 2 cores: 1 worker beat 2 (32-38 s vs 50-89 s for 5 cases); one core is left to the driver
+    assert S.default_workers(5, cpus=2) == 1
+    assert S.default_workers(5, cpus=1) == 1
+    assert S.default_workers(20, cpus=8) == 7
+    assert S.default_workers(3, cpus=16) == 3             # at most one per task
+    assert S.default_workers(0, cpus=4) == 1
+    assert 1 <= S.available_cpus() <= (os.cpu_count() or 1)
+    # the embedded cluster gets that many workers when --workers is not given
+    made = {}
+
+    class FakeCluster:
+        def __init__(self, n_workers, **kw):
+            made["n"] = n_workers
+
+    class FakeClient:
+        def __init__(self, cluster):
+            self.cluster = cluster
+
+    monkeypatch.setattr(distributed, "LocalCluster", FakeCluster)
+    monkeypatch.setattr(distributed, "Client", FakeClient)
+    monkeypatch.setattr(S, "available_cpus", lambda: 2)
+    S._connect(None, None, 5)
+    assert made["n"] == 1
+    monkeypatch.setattr(S, "available_cpus", lambda: 6)
+    S._connect(None, None, 5)
+    assert made["n"] == 5
+    S._connect(3, None, 5)
+    assert made["n"] == 3
+    # and the help says so
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["sweep", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "default: the CPU cores less one" in help_text and "1 worker" in help_text
+
+
 def test_rerun_of_a_finished_sweep_on_a_running_cluster_skips_every_case(tmp_path):
     # a real `dask scheduler` and one `dask worker` on 127.0.0.1: a 2-case sweep sent with
     # --scheduler finishes; the same command again finds every case finished and runs nothing

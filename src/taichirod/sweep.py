@@ -966,6 +966,25 @@ def _tasks(plan: Plan, todo: list, batch: int) -> list[list]:
     return sorted(packed + singles, key=lambda cs: cs[0].index)
 
 
+def available_cpus() -> int:
+    """The CPU cores this process may run on (its affinity mask where the OS has one, e.g. a container's
+    share), else os.cpu_count()."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def default_workers(n_tasks: int, cpus: int | None = None) -> int:
+    """Worker processes of the embedded LocalCluster when --workers is not given: one core left to the
+    driver (the scheduler, the client, the table), at least 1, at most one per task. Each worker
+    process loads the kernels (~17 s of LLVM on one core) and the driver is busy while cases finish:
+    on 2 cores, 5 zajac_unstable cases (32 nodes, t_end 30) took 32 and 38 s with 1 worker and 50 and
+    89 s with 2 (the README's table: 25.4 s vs 40.9 s)."""
+    cpus = available_cpus() if cpus is None else int(cpus)
+    return max(1, min(int(n_tasks), cpus - 1))
+
+
 def _connect(workers: int | None, scheduler: str | None, n_tasks: int, client=None):
     """(client, cluster, owned): a Dask client to the running cluster at
     `scheduler`, or to a new embedded LocalCluster of `workers` processes."""
@@ -994,7 +1013,7 @@ def _connect(workers: int | None, scheduler: str | None, n_tasks: int, client=No
             raise UserError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
                             f"({type(exc).__name__}: {_one_line(exc)})") from None
         return c, None, True
-    n = workers if workers is not None else max(1, min(os.cpu_count() or 1, n_tasks))
+    n = workers if workers is not None else default_workers(n_tasks)
     # The worker processes start with SIGINT ignored (inherited): Ctrl-C in a terminal reaches the
     # whole process group, and only the driver should act on it (cancel, write sweep.csv, close the
     # cluster); the workers then stop with the cluster, their cases resumable from their checkpoints.
@@ -1148,8 +1167,9 @@ def sweep(scene, vary, *, zip: bool = False, out=None, workers: int | None = Non
     a VALUES string (`"1.5,1.6"`, `"1.5:2.0:11"`, `"0..99"`); several keys make
     the Cartesian product, `zip=True` pairs them. `sets`: fixed overrides.
     `out`: the sweep folder (default outputs/<name>_sweep). `workers`: size of
-    the embedded LocalCluster (default: the CPU count, at most the number of
-    tasks); `scheduler`: address of a running cluster; `client`: an existing
+    the embedded LocalCluster (default `default_workers`: the CPU cores less
+    one for the driver, at least 1, at most the number of tasks);
+    `scheduler`: address of a running cluster; `client`: an existing
     distributed.Client. `batch`: up to this many cases of the same shapes per
     task, as one Ensemble. Running the same sweep again resumes it."""
     plan = plan_sweep(scene, vary, zip=zip, sets=sets, out=out, checkpoint_every=checkpoint_every)
@@ -1230,7 +1250,10 @@ def register(subparsers) -> None:
     s.add_argument("--t-end", type=float, default=None, help="override run.t_end for every case")
     s.add_argument("--out", default=None, metavar="DIR", help="sweep folder (default outputs/<name>_sweep/)")
     s.add_argument("--workers", type=pos_int, default=None, metavar="N",
-                   help="worker processes of the embedded local Dask cluster (default: CPU count)")
+                   help="worker processes of the embedded local Dask cluster (default: the CPU cores "
+                        "less one, for the driver; at least 1, at most one per task. Measured on 2 cores: "
+                        "a 5-case sweep took 32-38 s with 1 worker, 50-89 s with 2, as each worker "
+                        "process loads the kernels and competes with the driver)")
     s.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="send the cases to a running Dask cluster instead (its workers must see DIR)")
     s.add_argument("--batch", type=pos_int, default=1, metavar="K",
