@@ -623,3 +623,95 @@ def test_progress_bar_says_compiling_until_the_first_chunk(tmp_path, capsys):
     assert code == 0, err
     assert "compiling kernels" in err
     assert "dt=" in err and "t=2/2" in err
+
+
+# -- extreme values in every bundled scene ------------------------------------------------------
+# Every numeric key of every bundled scene (those the file sets and every numeric key of the schema,
+# [physical] quantities included) set to extreme floats, huge integers, booleans and strings, through
+# `load_scene` (all of them) and `taichirod check --set` (a deterministic share): a valid scene or a
+# UserError whose every line names a scene key, never another exception. benchmarks/fuzz_scenes.py
+# runs tens of thousands of random combinations of such mutations.
+SCENES = sorted((Path(__file__).resolve().parents[1] / "scenes").glob("*.toml"))
+EXTREME_VALUES = [1e308, -1e308, math.inf, -math.inf, math.nan, 0, -0.0, 1e-308, 5e-324, 10**30, -2**63,
+                  10**400, True, False, "text", "1e308 nm", "1e-308 nm", "1e999999999 nm"]
+NUMERIC_KINDS = ("int", "float", "float_or_auto", "quantity")
+KNOWN_KEYS = {dotted(s, k) for s in SCHEMA for k in SCHEMA[s]} | set(SCHEMA)
+
+
+def numeric_keys(path: Path) -> list[str]:
+    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    keys = {dotted(s, k) for s, t in raw.items() if isinstance(t, dict) for k, v in t.items()
+            if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
+    keys |= {dotted(s, k) for s in SCHEMA if s for k, sp in SCHEMA[s].items() if sp.kind in NUMERIC_KINDS}
+    return sorted(keys)
+
+
+def assert_names_keys(exc: Exception) -> None:
+    from taichirod.errors import UserError
+
+    assert isinstance(exc, UserError), repr(exc)
+    for line in str(exc).splitlines():
+        assert line.split(":")[0] in KNOWN_KEYS, line
+
+
+def test_extreme_values_in_every_bundled_scene_give_a_scene_or_a_user_error():
+    from taichirod.errors import UserError
+    from taichirod.scene import load_scene
+
+    assert len(SCENES) >= 10 and any("[physical]" in p.read_text() for p in SCENES)
+    tried = refused = 0
+    for path in SCENES:
+        for key in numeric_keys(path):
+            for v in EXTREME_VALUES:
+                tried += 1
+                try:
+                    load_scene(path, {key: v})
+                except UserError as exc:
+                    refused += 1
+                    assert_names_keys(exc)
+                except Exception as exc:  # noqa: BLE001 - the failure reported below
+                    pytest.fail(f"{path.name}: {key} = {v!r}: {type(exc).__name__}: {exc}")
+    assert tried > 10_000 and refused > tried // 2, (tried, refused)
+
+
+@pytest.mark.parametrize("name,key,value", [
+    ("clover", "contact.exclusion", 1e308), ("plectoneme", "contact.exclusion", 1e308),
+    ("bsubtilis", "contact.exclusion", 1e308), ("dna_minicircle", "rod.length", math.inf),
+    ("dna_minicircle", "rod.length", -math.inf), ("dna_minicircle", "rod.length", 1e308),
+    ("dna_minicircle", "rod.length", False), ("dna_minicircle", "rod.length", 1e-308),
+    ("dna_minicircle", "physical.contour_length", "1e308 nm"), ("clover", "rod.length", 5e-324),
+    ("dna_minicircle", "physical.twist_persistence", "1e-308 nm"), ("clover", "material.gamma", 10**400),
+])
+def test_reported_extreme_values_name_their_key(name, key, value):
+    from taichirod.errors import UserError
+    from taichirod.scene import load_scene
+
+    path = next(p for p in SCENES if p.stem == name)
+    with pytest.raises(UserError) as info:
+        load_scene(path, {key: value})
+    assert str(info.value).startswith(f"{key}: expected"), str(info.value)
+
+
+def _set_text(v) -> str:
+    if isinstance(v, str):
+        return toml_str(v)
+    return toml_value(v) if not isinstance(v, int) or isinstance(v, bool) or abs(v) < 2**63 else str(v)
+
+
+def test_check_with_extreme_values_never_crashes(capsys):
+    values = [v for v in EXTREME_VALUES if not (isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 2**63)]
+    i = 0
+    for path in SCENES:
+        physical = "[physical]" in path.read_text(encoding="utf-8")
+        for key in numeric_keys(path):
+            # every value for a [physical] scene's own keys, a rotating one for the rest
+            chosen = values if physical and key.split(".")[0] in ("rod", "physical", "contact") else \
+                [values[i % len(values)]]
+            i += 1
+            for v in chosen:
+                code, out, err = call(capsys, ["check", str(path), "--set", f"{key}={_set_text(v)}"])
+                assert "Traceback" not in err and code in (0, 2), (path.name, key, v, code, err)
+                if code == 2:
+                    for line in err.splitlines():
+                        assert line.startswith("taichirod: scene error: "), line
+                        assert line[len("taichirod: scene error: "):].split(":")[0] in KNOWN_KEYS, (key, v, line)

@@ -118,7 +118,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       "ensemble, with the extra metric factor √det G)"),
         "scheme": Key("str", "midpoint", "the stochastic step: 'midpoint' (two evaluations: the explicit part by "
                       "the midpoint rule, second order for the frozen-noise flow) or 'euler' (one evaluation, "
-                      "explicit Euler: weak order 1; the scheme of taichirod ≤ 2026-12-18)",
+                      "explicit Euler: weak order 1; the scheme of the earlier taichirod versions)",
                       choices=("midpoint", "euler")),
         "match_persistence": Key("bool", False, "renormalise the grid's bending stiffness so that the discrete "
                                  "chain's tangent correlation is the worm-like chain's exp(−s/Lp), Lp = A/kT, at "
@@ -199,8 +199,11 @@ def _coerce(path: str, spec: Key, value: Any) -> Any:
         return value
     if kind in ("float", "float_or_auto"):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
-        value = float(value)
+            raise SceneError(path, f"expected {_type_name(kind)}, got {_short(value)}")
+        try:
+            value = float(value)
+        except OverflowError:          # an integer beyond the float range (10**400)
+            raise SceneError(path, f"expected a finite number, got {_short(value)}") from None
         if not math.isfinite(value):
             raise SceneError(path, f"expected a finite number, got {value!r}")
     elif kind == "int":             # integers only: 64.0 is refused like 64.5 (say 64)
@@ -215,8 +218,16 @@ def _coerce(path: str, spec: Key, value: Any) -> Any:
     if spec.choices and value not in spec.choices:
         raise SceneError(path, f"expected one of {', '.join(repr(c) for c in spec.choices)}, got {value!r}")
     if spec.check is not None and not spec.check(value):
-        raise SceneError(path, f"expected {spec.expect}, got {value!r}")
+        raise SceneError(path, f"expected {spec.expect}, got {_short(value)}")
     return value
+
+
+def _short(value) -> str:
+    """repr(value), a huge integer abbreviated (10**400 has 401 digits)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 30:
+        digits = len(str(abs(value)))
+        return f"{'-' if value < 0 else ''}an integer of {digits} digits (about {'-' if value < 0 else ''}1e{digits - 1})"
+    return repr(value)
 
 
 def _suggest(name: str, options) -> str:
@@ -463,6 +474,10 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
         source=source,
         units=units,
     )
+    if not (scene.h > 0 and math.isfinite(scene.h)):      # e.g. rod.length = 5e-324: L/N underflows to 0
+        bad("rod.length", f"expected a length whose edge length L/N is a positive number, got {rod['length']!r} "
+                          f"(edge length {scene.h!r} with {rod['nodes']} nodes)")
+        return scene
     _check_ends(scene, resolved, bad)
     _check_thermal(scene, bad)
     if scene.overdamped and run["integrator"] == "rk4":
@@ -471,6 +486,9 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
     if scene.contact.radius != AUTO and not (1e-6 * rod["length"] <= scene.contact.radius <= 0.25 * rod["length"]):
         bad("contact.radius", f"expected a radius between 1e-6·L and L/4 (L = rod.length = "
                               f"{rod['length']:g}), got {scene.contact.radius!r}")
+    elif scene.contact.enabled and not math.isfinite(scene.contact.exclusion * 2.0 * scene.contact_radius / scene.h):
+        bad("contact.exclusion", f"expected a number >= 0.5 whose exclusion arclength (exclusion·2a) is at most "
+                                 f"the rod's length, got {scene.contact.exclusion!r}")
     elif scene.contact.enabled:
         excl = scene.contact_exclusion_nodes
         room = scene.rod.nodes // 2 if closed else scene.rod.nodes - 1

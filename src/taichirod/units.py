@@ -61,7 +61,7 @@ def _split(key: str, value) -> tuple[Decimal, str]:
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise SceneError(key, f"expected a quantity with a unit such as \"50 nm\", got {value!r}")
     if isinstance(value, (int, float)):
-        if not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value):
             raise SceneError(key, f"expected a finite number, got {value!r}")
         return Decimal(repr(value)), ""
     m = _NUMBER.match(value)
@@ -71,6 +71,26 @@ def _split(key: str, value) -> tuple[Decimal, str]:
     return Decimal(m.group(1)), unit
 
 
+def _float(key: str, x: Decimal, value, what: str) -> float:
+    """A decimal quantity (SI) as a float: positive and finite, else a `SceneError` naming the key
+    (1e999999999 nm overflows, 1e-400 m underflows to 0)."""
+    try:
+        f = float(x)
+    except ArithmeticError:
+        f = math.nan
+    if not (math.isfinite(f) and f > 0):
+        raise SceneError(key, f"expected {what} within the representable range (about 1e-300 to 1e300 in SI "
+                              f"units), got {value!r}")
+    return f
+
+
+def _product(x: Decimal, factor: Decimal) -> Decimal:
+    try:
+        return x * factor
+    except ArithmeticError:        # decimal.Overflow / Underflow of an absurd exponent
+        return Decimal("NaN")
+
+
 def _quantity(key: str, value, table: dict, what: str, positive: bool = True) -> float:
     x, unit = _split(key, value)
     if unit not in table:
@@ -78,7 +98,7 @@ def _quantity(key: str, value, table: dict, what: str, positive: bool = True) ->
                               f"{', '.join(u for u in table if table[u] is not None or u == 'kT nm')}")
     if positive and not x > 0:
         raise SceneError(key, f"expected a positive {what}, got {value!r}")
-    return float(x * table[unit]) if table[unit] is not None else float(x)
+    return _float(key, _product(x, table[unit]) if table[unit] is not None else x, value, what)
 
 
 def length(key: str, value, allow_bp: bool = False) -> tuple[float, float]:
@@ -87,19 +107,29 @@ def length(key: str, value, allow_bp: bool = False) -> tuple[float, float]:
     if allow_bp and unit == "bp":
         if not x > 0:
             raise SceneError(key, f"expected a positive length, got {value!r}")
-        return float(x * BP_LENGTH), float(x)
+        return _float(key, _product(x, BP_LENGTH), value, "a length"), _float(key, x, value, "a length")
     metres = _quantity(key, value, LENGTH, "a length" + (" (or bp)" if allow_bp else ""))
-    return metres, float(x * LENGTH[unit] / BP_LENGTH)
+    # base pairs from the decimals (exact: "114.24 nm" is 336 bp, as "336 bp" is)
+    try:
+        bp = x * LENGTH[unit] / BP_LENGTH
+    except ArithmeticError:
+        bp = Decimal("NaN")
+    return metres, _float(key, bp, value, "a length")
 
 
 def temperature(key: str, value) -> float:
     x, unit = _split(key, value)
     if unit not in TEMPERATURE:
         raise SceneError(key, f"unknown unit {unit!r} for a temperature: expected K or °C")
-    t = x + TEMPERATURE[unit]
+    try:
+        t = x + TEMPERATURE[unit]
+    except ArithmeticError:            # decimal.Overflow of an absurd exponent ("1e999999999 K")
+        t = Decimal("NaN")
+    if t.is_nan():
+        raise SceneError(key, f"expected a temperature within the representable range, got {value!r}")
     if not t > 0:
         raise SceneError(key, f"expected a temperature above absolute zero, got {value!r}")
-    return float(t)
+    return _float(key, t, value, "a temperature")
 
 
 def stiffness(key: str, value, kT: float) -> float:
@@ -107,7 +137,8 @@ def stiffness(key: str, value, kT: float) -> float:
     if unit == "kT nm":
         if not x > 0:
             raise SceneError(key, f"expected a positive stiffness, got {value!r}")
-        return float(x * Decimal("1e-9")) * kT
+        return _positive_finite(key, _float(key, _product(x, Decimal("1e-9")), value, "a stiffness") * kT,
+                                value, "a stiffness")
     return _quantity(key, value, STIFFNESS, "a stiffness (energy × length)")
 
 
@@ -130,6 +161,25 @@ class Units:
                 f"Γ = C/A = {self.gamma:.4g}, C = {self.energy_length_Jm / self.kT_J * 1e9:.4g} kT·nm, "
                 f"ζ⊥ = {self.zeta_perp:.4g} N s/m², ζ∥/ζ⊥ = {self.zeta_par / self.zeta_perp:.3g}, "
                 f"ζ_r = {self.zeta_rot:.4g} N s (nondimensional {self.zeta_rot / (self.zeta_perp * self.length_m ** 2):.4g})")
+
+
+def _positive_finite(key: str, v: float, value, what: str) -> float:
+    if not (math.isfinite(v) and v > 0):
+        raise SceneError(key, f"expected {what} within the representable range, got {value!r} (gives {v!r})")
+    return v
+
+
+def _derived(key: str, what: str, f, given) -> float:
+    """`f()`, a derived unit: positive and finite, else a `SceneError` naming `key`, the input it
+    comes from (overflow and underflow of extreme but valid-looking values, e.g. rod.length = 1e-308)."""
+    try:
+        v = float(f())
+    except ArithmeticError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise SceneError(key, f"expected a value giving a representable {what}, got {given!r} "
+                              f"({what} = {v!r})")
+    return v
 
 
 # physical keys → what they set (for the conflict messages)
@@ -181,7 +231,7 @@ def convert(raw: dict) -> Units | None:
         if (pers in phys) == (direct in phys):
             raise SceneError(p + pers, f"expected exactly one of physical.{pers} and physical.{direct}")
         if pers in phys:
-            return length(p + pers, phys[pers])[0] * kT
+            return _positive_finite(p + pers, length(p + pers, phys[pers])[0] * kT, phys[pers], "a stiffness")
         return stiffness(p + direct, phys[direct], kT)
 
     A = stiff("bending")
@@ -194,9 +244,23 @@ def convert(raw: dict) -> Units | None:
     if not L > 2.0 * a_hydro:
         raise SceneError(p + "contour_length", "expected a filament much longer than its radius")
     rod = raw.setdefault("rod", {}) if isinstance(raw.get("rod", {}), dict) else {}
-    length_nd = float(rod.get("length", 2.0 * math.pi)) if isinstance(rod.get("length", 0.0), (int, float)) else 2.0 * math.pi
-    ell = L / length_nd
-    zeta_perp = 4.0 * math.pi * mu / (math.log(L / a_hydro) + 0.5)
+    given = rod.get("length", 2.0 * math.pi)
+    if isinstance(given, bool) or not isinstance(given, (int, float)):
+        length_nd = 2.0 * math.pi          # a wrong type: the schema check names rod.length
+    else:
+        try:
+            length_nd = float(given)
+        except OverflowError:
+            length_nd = math.inf
+        if not (math.isfinite(length_nd) and 0.0 < length_nd <= 1e9):
+            raise SceneError("rod.length", f"expected a number in (0, 1e9] (with [physical]: the contour length "
+                                           f"in the length unit ℓ = physical.contour_length / rod.length), "
+                                           f"got {given!r}")
+    ell_key = "rod.length" if "length" in rod else p + "contour_length"
+    ell = _derived(ell_key, "length unit ℓ = contour length / rod.length", lambda: L / length_nd, given)
+    a_key = p + ("hydrodynamic_radius" if "hydrodynamic_radius" in phys else "radius")
+    zeta_perp = _derived(a_key, "drag ζ⊥ = 4πμ/(ln(L/a) + 0.5)",
+                         lambda: 4.0 * math.pi * mu / (math.log(L / a_hydro) + 0.5), phys.get(a_key[len(p):]))
     zeta_par = 0.5 * zeta_perp
     # [thermal] kT as a temperature ("298.15 K"): the bath's kT in the energy unit C/ℓ,
     # kT = k_B·T·ℓ/C (so A/kT = Lp/ℓ at the persistence lengths' temperature). With noise
@@ -211,21 +275,28 @@ def convert(raw: dict) -> Units | None:
     kt = thermal.get("kT", 0.0)
     if isinstance(kt, (int, float)) and not isinstance(kt, bool) and kt > 0.0:     # (the schema checks bad types)
         zeta_par = zeta_perp
-    zeta_rot = 4.0 * math.pi * mu * a_hydro ** 2
-    tau = zeta_perp * ell ** 4 / C
+    zeta_rot = _derived(a_key, "rotational drag ζ_r = 4πμa²", lambda: 4.0 * math.pi * mu * a_hydro ** 2,
+                        phys.get(a_key[len(p):]))
+    tau = _derived(ell_key, "time unit τ = ζ⊥ℓ⁴/C", lambda: zeta_perp * ell ** 4 / C,
+                   given if ell_key == "rod.length" else phys["contour_length"])
+    _derived(p + ("twist_persistence" if "twist_persistence" in phys else "twist_stiffness"), "Γ = C/A",
+             lambda: C / A, phys.get("twist_persistence", phys.get("twist_stiffness")))
     units = Units(length_m=ell, time_s=tau, energy_length_Jm=C, kT_J=kT, gamma=C / A, zeta_perp=zeta_perp,
                   zeta_par=zeta_par, zeta_rot=zeta_rot, base_pairs=bp)
     derived = {
         "material.gamma": C / A,
         "drag.eta1": 1.0,
         "drag.tangential_ratio": zeta_par / zeta_perp,
-        "drag.rotational": zeta_rot / (zeta_perp * ell ** 2),
-        "contact.radius": a_contact / ell,
+        "drag.rotational": _derived(a_key, "nondimensional rotational drag ζ_r/(ζ⊥ℓ²)",
+                                    lambda: zeta_rot / (zeta_perp * ell ** 2), phys.get(a_key[len(p):])),
+        "contact.radius": _derived(p + "radius", "contact radius a/ℓ", lambda: a_contact / ell, phys["radius"]),
     }
     if "supercoiling" in phys:
         sigma = phys["supercoiling"]
-        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not math.isfinite(sigma):
-            raise SceneError(p + "supercoiling", f"expected a number (the supercoiling density σ), got {sigma!r}")
+        if (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
+                or not (isinstance(sigma, int) or math.isfinite(sigma)) or not abs(sigma) <= 1e6):
+            raise SceneError(p + "supercoiling", f"expected a number (the supercoiling density σ, |σ| <= 1e6), "
+                                                 f"got {sigma!r}")
         if rod.get("topology", "closed") != "closed":
             raise SceneError(p + "supercoiling", "only applies to a closed rod (a DNA circle)")
         derived["twist.total"] = float(sigma) * bp / BP_PER_TURN
@@ -235,7 +306,8 @@ def convert(raw: dict) -> Units | None:
             if unit not in TIME or not x > 0:
                 raise SceneError(p + key, f"expected a positive duration with a unit ({', '.join(TIME)}), "
                                           f"got {phys[key]!r}")
-            derived[f"run.{key}"] = float(x * TIME[unit]) / tau
+            seconds = _float(p + key, _product(x, TIME[unit]), phys[key], "a duration")
+            derived[f"run.{key}"] = _derived(p + key, f"run.{key} in time units τ", lambda: seconds / tau, phys[key])
     for dotted, value in derived.items():
         sec, k = dotted.split(".")
         table = raw.setdefault(sec, {})
@@ -243,8 +315,11 @@ def convert(raw: dict) -> Units | None:
             continue                       # the schema check reports the non-table
         if k in table and table[k] != value:
             given = table[k]
-            same = isinstance(given, (int, float)) and not isinstance(given, bool) and math.isclose(
-                float(given), value, rel_tol=1e-12, abs_tol=0.0)
+            try:
+                same = isinstance(given, (int, float)) and not isinstance(given, bool) and math.isclose(
+                    float(given), value, rel_tol=1e-12, abs_tol=0.0)
+            except OverflowError:          # an integer beyond the float range
+                same = False
             if not same:
                 raise SceneError(dotted, f"set by {DERIVED[dotted]} to {value:.6g}; remove it or make it agree, "
                                          f"got {given!r}")
