@@ -22,7 +22,7 @@ from taichirod.cli import main  # noqa: E402
 from taichirod.output import read_diagnostics  # noqa: E402
 from taichirod.output import read_pvd  # noqa: E402
 from taichirod.render import (Frame, RodRenderer, _progress, check_panel_times, closed_tube,  # noqa: E402
-                              contact_radius, load_run, nearest_frames, panel_time_range, render_frame,
+                              contact_radius, load_run, nearest_frames, panel_time_range, panel_warning, render_frame,
                               rod_tube, run_style)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -285,6 +285,29 @@ def test_panel_grid(out, capsys):
     assert nearest_frames(np.array([0.0, 0.5, 1.0]), [0.74, 0.76, -3, 9]) == [1, 2, 0, 2]
 
 
+def test_panel_warns_when_times_share_a_frame_or_have_none_near(out, tmp_path, capsys):
+    # frames every 0.5: 0.4, 0.55 and 0.75 all get the frame at t = 0.5 (three identical panels)
+    target = tmp_path / "panel.png"
+    assert main(["render", str(out), "--panel", "0.4,0.55,0.75", "--size", "120x100", "--output", str(target),
+                 "--quiet"]) == 0
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("taichirod: warning: --panel"), err
+    assert "share one frame" in lines[0] and "0.4 -> 0.5, 0.55 -> 0.5, 0.75 -> 0.5" in lines[0], lines[0]
+    assert target.is_file()
+    # distinct frames near every time: no warning
+    assert main(["render", str(out), "--panel", "0,1,2.2,3", "--size", "120x100", "--output",
+                 str(tmp_path / "ok.png"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    # a time with no frame within half an interval (a gap in the frames)
+    run = load_run(out)
+    run.times = np.array([0.0, 0.5, 2.0, 2.5, 3.0])
+    msg = panel_warning(run, [1.2, 2.5], nearest_frames(run.times, [1.2, 2.5]))
+    assert msg is not None and "no frame within half a frame interval (0.25) of t = 1.2" in msg, msg
+    assert "1.2 -> 0.5" in msg or "1.2 -> 2" in msg, msg
+    assert panel_warning(run, [0.5, 2.4], nearest_frames(run.times, [0.5, 2.4])) is None
+
+
 @pytest.mark.parametrize("times", ["0,4", "-0.3", "3.26,1", "1e9"])
 def test_panel_times_outside_the_run_exit_2(out, tmp_path, capsys, times):
     target = tmp_path / "panel.png"
@@ -502,3 +525,112 @@ def test_bad_output_arguments_exit_2(out, tmp_path, capsys, monkeypatch, args, m
     err = capsys.readouterr().err
     assert err.startswith("taichirod: error: ") and message in err and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []  # refused before anything is read or written
+
+
+# --------------------------------------------------------------------------- camera, units, labels
+def _shrinking_ring(folder: Path, scene_toml: str | None = None, name: str = "shrink") -> Path:
+    """A synthetic run (no simulation): a ring of radius 1 at t = 0 shrinking to 0.15 at t = 1, like a
+    plasmid collapsing into a tangle; frames every 0.25."""
+    from taichirod.output import OutputWriter
+
+    w = OutputWriter(folder, name, closed=True)
+    if scene_toml is not None:
+        w.write_scene(scene_toml)
+    n = 48
+    s = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    for k, t in enumerate(np.linspace(0.0, 1.0, 5)):
+        r = 1.0 - 0.85 * t
+        x = np.c_[r * np.cos(s), r * np.sin(s), 0.1 * r * np.sin(2 * s)]
+        w.write_frame({"t": float(t), "x": x, "v": np.zeros((n, 3)), "omega": np.full(n, 1.0 + k),
+                       "tension": np.linspace(-1.0, 1.0, n), "curvature": np.full(n, 1.0 / r),
+                       "spin": np.zeros(n)})
+    w.close()
+    return folder
+
+
+def _rod_box_fraction(img: np.ndarray) -> tuple[float, float]:
+    """Width and height of the rod's non-background pixel box, as fractions of the rod region."""
+    rod = _rod_region(img)
+    ys, xs = np.nonzero(np.any(rod != 255, axis=2))
+    return (np.ptp(xs) + 1) / rod.shape[1], (np.ptp(ys) + 1) / rod.shape[0]
+
+
+def test_camera_follow_fits_the_last_frame_of_a_shrinking_rod(tmp_path, capsys):
+    run_dir = _shrinking_ring(tmp_path / "run")
+    fixed, follow = tmp_path / "fixed.png", tmp_path / "follow.png"
+    assert main(["render", str(run_dir), "--frame", "-1", "--size", f"{W}x{H}", "--output", str(fixed),
+                 "--quiet"]) == 0
+    assert main(["render", str(run_dir), "--frame", "-1", "--size", f"{W}x{H}", "--output", str(follow),
+                 "--camera", "follow", "--quiet"]) == 0
+    wf, hf = _rod_box_fraction(_png(fixed))
+    wt, ht = _rod_box_fraction(_png(follow))
+    # the whole run's box (the t = 0 ring) makes the final ring small; following, it fills the frame
+    assert max(wf, hf) < 0.4, (wf, hf)
+    assert max(wt, ht) >= 0.4, (wt, ht)
+    assert wt > 2.5 * wf, (wf, wt)
+    # the first frame is the whole run's box: both cameras frame it alike
+    run = load_run(run_dir)
+    frames = list(run.frames())
+    with RodRenderer(run_style(frames, "twist", run.scene, camera="follow"), (W, H)) as r:
+        first_follow = r.render(frames[0])
+    with RodRenderer(run_style(frames, "twist", run.scene), (W, H)) as r:
+        first_fixed = r.render(frames[0])
+    assert max(_rod_box_fraction(first_follow)) == pytest.approx(max(_rod_box_fraction(first_fixed)), abs=0.08)
+    with pytest.raises(Exception):
+        run_style(frames, "twist", run.scene, camera="orbit")
+    assert main(["render", str(run_dir), "--frame", "0", "--camera", "orbit"]) == 2
+
+
+def test_colour_bar_title_names_the_field_and_its_unit(tmp_path):
+    from taichirod.render import colorbar_title, field_display
+
+    run_dir = _shrinking_ring(tmp_path / "run")
+    run = load_run(run_dir)
+    frames = list(run.frames())
+    titles = {f: colorbar_title(run_style(frames, f, run.scene)) for f in ("twist", "tension", "curvature", "speed")}
+    assert titles == {"twist": "twist density (rad/length unit)", "tension": "tension (force unit)",
+                      "curvature": "curvature (1/length unit)", "speed": "speed (length/time unit)"}
+    # a [physical] scene (the DNA minicircle: ℓ = 18.2 nm): SI units with a prefix
+    import taichirod as tr
+
+    units = tr.load_scene(ROOT / "scenes" / "dna_minicircle.toml").units
+    scale, title = field_display("twist", units, peak=1.0)
+    assert title == "twist density (rad/nm)" and scale == pytest.approx(1e-9 / units.length_m)
+    scale, title = field_display("tension", units, peak=1.0)
+    assert title == "tension (pN)" and scale == pytest.approx(units.energy_length_Jm / units.length_m ** 2 * 1e12)
+    assert field_display("curvature", units, peak=1.0)[1] == "curvature (1/nm)"
+    assert field_display("speed", units, peak=1.0)[1] == "speed (mm/s)"
+
+
+def test_physical_scene_frames_are_labelled_with_physical_time(tmp_path):
+    import taichirod as tr
+    from taichirod.render import colorbar_title, time_label
+
+    scene = tr.load_scene(ROOT / "scenes" / "dna_minicircle.toml")
+    units = scene.units
+    tau = units.time_s                                     # 0.567 µs
+    assert time_label(1.5) == "t = 1.5"                    # model units
+    assert time_label(scene.run.t_end, units) == "t = 5 µs"
+    assert time_label(0.5, units) == f"t = {0.5 * tau * 1e9:.4g} ns"           # 283.4 ns
+    assert time_label(0.5, units, (1e-6, "µs")) == f"t = {0.5 * tau * 1e6:.4g} µs"
+    # a run folder of that scene: the renderer's labels use one unit for the run, and the colour bar SI
+    run_dir = _shrinking_ring(tmp_path / "run", scene.to_toml(), name=scene.name)
+    run = load_run(run_dir)
+    frames = list(run.frames())
+    style = run_style(frames, "twist", run.scene)
+    assert style.units is not None and style.units.time_s == pytest.approx(tau)
+    assert style.time_unit[1] == "µs" or style.time_unit[1] == "ns"
+    label = time_label(frames[-1].t, style.units, style.time_unit)
+    assert label.endswith(" " + style.time_unit[1]) and label.startswith("t = ")
+    assert colorbar_title(style) == "twist density (rad/nm)"
+    # the colour range is shown in those units: peak 5 rad/ℓ = 5/18.2 rad/nm
+    assert style.clim[1] == pytest.approx(5.0 * 1e-9 / units.length_m)
+    with RodRenderer(style, (W, H)) as r:                    # and it renders
+        img = r.render(frames[-1])
+    assert np.any(_rod_region(img) != 255)
+
+
+def test_default_panel_size_is_large_enough():
+    from taichirod.render import DEFAULT_PANEL_SIZE
+
+    assert DEFAULT_PANEL_SIZE[0] >= 500 and DEFAULT_PANEL_SIZE[1] >= 400
