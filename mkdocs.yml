@@ -52,7 +52,7 @@ plugins:
       default_handler: python
       handlers:
         python:
-          paths: [src, .]          # src/taichirod now; taichirod/ after the move
+          paths: [.]
           options:
             show_source: false
             show_root_heading: true

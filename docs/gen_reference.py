@@ -90,11 +90,7 @@ DEFAULT_NOTE = {
 # Replacement descriptions for schema descriptions that carry a date (the
 # changelog's business); each must still be needed, i.e. its schema
 # description must still contain a date.
-DATE_FREE = {
-    "thermal.scheme": "the stochastic step: 'midpoint' (two evaluations: the explicit part by the midpoint rule, "
-                      "second order for the frozen-noise flow) or 'euler' (one evaluation, explicit Euler: weak "
-                      "order 1; the scheme of earlier versions, see the changelog)",
-}
+DATE_FREE = {}       # key → a date-free description, while the schema text of that key still has a date
 
 KIND = {"int": "integer", "float": "number", "str": "string", "bool": "boolean", "float_or_auto": "number or `\"auto\"`",
         "vec3": "3 numbers", "quantity": "quantity with a unit"}
