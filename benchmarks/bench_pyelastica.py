@@ -1,7 +1,7 @@
 """taichirod next to PyElastica: a closed, twisted ring in one process.
 
     python benchmarks/bench_pyelastica.py [--quick] [--arch cpu|gpu] [--pe-cfl 0.5] [--slenderness 0.011]
-        [--open] [--no-edge-scan]
+        [--open] [--no-edge-scan] [--no-writhing]
 
 Optional extra: needs PyElastica (`pip install pyelastica`, or `pip install -e .[bench]`);
 without it this prints a one-line note and exits 0.
@@ -30,6 +30,12 @@ which sets the limit once dx > r (at r = 0.0011·L, N = 64 the docs' rule at
 cfl = 0.5 blows up). The docs' other heuristic, dt = 0.01·dx in SI units, is
 dimensional and has no meaning in these units. taichirod uses its automatic
 step (0.25·h²·√Γ, RK4).
+
+A second workload, the writhing ring (Tw = 2 > √3 from a 2 % mode-2 start:
+it buckles out of plane and writhes), is advanced frame by frame, every 0.1
+and every 0.01, as a run that writes frames does; PyElastica's cost of a time
+unit is the damped ring's at the same N (its step is set by the grid, not by
+the state).
 
 Per N it reports steps/s of each code and, the fairer number, the wall
 seconds to simulate one time unit at each code's own step (extrapolated from
@@ -68,6 +74,8 @@ def parse_args(argv=None):
                          "when PyElastica has no CosseratRod.ring_rod)")
     ap.add_argument("--no-edge-scan", action="store_true",
                     help="skip the search for each code's blow-up step (about half the run time)")
+    ap.add_argument("--no-writhing", action="store_true",
+                    help="skip the writhing ring (Tw = 2 > √3, advanced frame by frame every 0.1 and 0.01)")
     return ap.parse_args(argv)
 
 
@@ -224,6 +232,67 @@ def implicit_seconds_per_unit(n, arch, closed, budget_s):
         if time.perf_counter() - t_all > budget_s:
             break
     return best, steps, state
+
+
+T_WRITHE = 2.0        # the writhing ring is timed over t in [0, T_WRITHE] from its start
+WRITHE_TURNS = 2.0    # above the Zajac threshold √3: the ring buckles and writhes
+FRAME_INTERVALS = (0.1, 0.01)
+
+
+def writhing_scene(n):
+    """The writhing ring: closed, Tw = 2, a 2 % mode-2 start, drag 1, the implicit adaptive step."""
+    import taichirod as tr
+
+    return tr.scene_from_dict({
+        "rod": {"topology": "closed", "nodes": n, "length": L_RING, "perturbation": 0.02,
+                "perturbation_shape": "mode", "perturbation_mode": 2},
+        "material": {"gamma": 1.0},
+        "twist": {"total": WRITHE_TURNS},
+        "drag": {"eta1": DRAG, "eta2": DRAG},
+        "run": {"t_end": 2 * T_WRITHE, "output_interval": 0.1, "dt": "auto", "integrator": "implicit"},
+    })
+
+
+def writhing_seconds_per_unit(n, arch, every, budget_s):
+    """Wall seconds per simulated time unit of the writhing ring advanced frame
+    by frame (`advance_to` every `every`, as a run that writes frames does) over
+    t in [0, T_WRITHE], best of up to 3 repeats within the budget. Returns
+    (s per time unit, accepted steps per time unit, |ΔLk|, Wr at the end)."""
+    import taichirod as tr
+
+    tr.Simulation(writhing_scene(16), arch=arch).advance_to(0.1)      # compile / load
+    best, steps, dlk, wr = math.inf, 0, 0.0, 0.0
+    t_all = time.perf_counter()
+    frames = int(round(T_WRITHE / every))
+    for _ in range(3):
+        sim = tr.Simulation(writhing_scene(n), arch=arch)
+        lk0 = sim.diagnostics()["Lk"]
+        t0 = time.perf_counter()
+        for k in range(1, frames + 1):
+            sim.advance_to(k * every)
+        best = min(best, (time.perf_counter() - t0) / T_WRITHE)
+        d = sim.diagnostics()
+        steps, dlk, wr = sim.nsteps / T_WRITHE, abs(d["Lk"] - lk0), d["Wr"]
+        if time.perf_counter() - t_all > budget_s:
+            break
+    return best, steps, dlk, wr
+
+
+def writhing_table(arch, pe_units, budget_s):
+    """The writhing ring next to PyElastica's cost of a time unit at the same N
+    (its step is fixed by the grid, so its cost does not depend on the state)."""
+    print()
+    print(f"Writhing ring (Tw = {WRITHE_TURNS:g} > √3, 2 % mode-2 start, drag {DRAG:g}), advanced frame by frame "
+          f"over t in [0, {T_WRITHE:g}]; PyElastica's s per time unit from the table above (same N, same step):")
+    print()
+    print("| N | frames every | implicit steps per time unit | implicit s per time unit "
+          "| PyElastica s per time unit | PyElastica ÷ taichirod | \|ΔLk\| | Wr at the end |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n, pe_unit in pe_units:
+        for every in FRAME_INTERVALS:
+            unit, steps, dlk, wr = writhing_seconds_per_unit(n, arch, every, budget_s)
+            print(f"| {n} | {every:g} | {steps:.0f} | {unit:.3g} | {pe_unit:.3g} | {pe_unit / unit:.1f}x "
+                  f"| {dlk:.1e} | {wr:+.3f} |", flush=True)
 
 
 def evaluation_times(ea, arch, slenderness, cfl, n=1600, reps=200):
@@ -439,6 +508,8 @@ def main(argv=None):
         bad = "" if (sane(pst) and sane(tst) and sane(ist)) else " UNSTABLE"
         print(f"| {n} | {pst[0]:.3g} | {pst[1]:.1e} | {pst[2]:.1e} | {pst[3]:.1e} "
               f"| {tst[0]:.3g} | {tst[1]:.1e} | {tst[2]:.1e} | {ist[0]:.3g} | {ist[1]:.1e} | {ist[2]:.1e} |{bad}")
+    if closed and not args.no_writhing:
+        writhing_table(arch, [(n, p) for n, _, p in implicit_rows], 3 * args.budget)
     ev = evaluation_times(ea, arch, args.slenderness, args.pe_cfl)
     print()
     print("One force evaluation at N = 1600 (µs, best of 3; taichirod's in one kernel launch):")
