@@ -1,0 +1,292 @@
+"""Linear stability from the spectrum (taichirod.modes): physical laws.
+
+Each test states its tolerance; measured values are in the comments.
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+import taichirod as tr
+from taichirod import modes as M
+from taichirod.writhe import writhe
+
+SQRT3 = math.sqrt(3.0)
+
+
+def ring(n=48, tw=1.8, gamma=1.0, **over):
+    raw = {"rod": {"nodes": n, "perturbation": 1e-3}, "twist": {"total": tw}, "material": {"gamma": gamma},
+           "run": {"integrator": "rk4"}}
+    for dotted, v in over.items():
+        sec, key = dotted.split("__")
+        raw.setdefault(sec, {})[key] = v
+    if raw.get("model", {}).get("dynamics") == "overdamped":
+        raw["run"]["integrator"] = "implicit"
+    return tr.scene_from_dict(raw)
+
+
+def rod(n=32, **over):
+    raw = {"rod": {"topology": "open", "shape": "line", "nodes": n, "perturbation": 0.0}}
+    for dotted, v in over.items():
+        sec, key = dotted.split("__")
+        raw.setdefault(sec, {})[key] = v
+    return tr.scene_from_dict(raw)
+
+
+def mismatch(a, b):
+    """Largest distance between two lists of eigenvalues matched greedily
+    (each of a to its nearest unused one of b): robust to the order of
+    eigenvalues with equal real parts."""
+    b = list(b)
+    worst = 0.0
+    for z in a:
+        k = int(np.argmin([abs(z - w) for w in b]))
+        worst = max(worst, abs(z - b.pop(k)))
+    return worst
+
+
+def nonneutral(res):
+    return np.array([m.eigenvalue for m in res.modes if not m.neutral])
+
+
+def out_of_plane(x):
+    """RMS distance of the nodes from their best-fit plane."""
+    c = x - x.mean(axis=0)
+    return np.linalg.svd(c, compute_uv=False)[-1] / math.sqrt(len(x))
+
+
+# --- Zajac threshold (paper section 6: Tw_c = √3/Γ) ----------------------------------------
+
+@pytest.mark.parametrize("gamma", [1.0, 2.0], ids=["gamma1", "gamma2"])
+def test_zajac_threshold_from_the_spectrum_converges_to_sqrt3_over_gamma(gamma):
+    # The leading non-neutral growth rate of the uniformly twisted ring crosses 0
+    # at the discrete threshold Tw_c(N); it converges as h² (error ratio 4 from
+    # N = 48 to 96) and the Richardson extrapolation (4 Tw_c(96) − Tw_c(48))/3
+    # is within 1e-4 of √3/Γ (measured, Γ = 1: Tw_c = 1.755705, 1.737934,
+    # extrapolated 1.732011, error 4e-5).
+    exact = SQRT3 / gamma
+    tc = {}
+    for n in (48, 96):
+        th = M.threshold(ring(n, gamma=gamma), "twist.total", 0.97 * exact, 1.06 * exact, tol=1e-7)
+        tc[n] = th.value
+    rich = (4.0 * tc[96] - tc[48]) / 3.0
+    ratio = (tc[48] - exact) / (tc[96] - exact)
+    print(f"Γ = {gamma}: Tw_c(48) = {tc[48]:.7f}, Tw_c(96) = {tc[96]:.7f}, Richardson {rich:.7f} "
+          f"(√3/Γ = {exact:.7f}, error {rich - exact:.1e}), error ratio {ratio:.2f}")
+    assert abs(rich - exact) < 1e-4
+    assert 3.5 < ratio < 4.5
+    # the mode that goes unstable: the n = 2 writhing mode, a degenerate pair
+    res = M.modes(ring(96, tw=1.02 * exact, gamma=gamma), count=4)
+    lead = [m for m in res.modes if not m.neutral][:2]
+    assert all(m.wavenumber == 2 and m.growth_rate > 0 for m in lead), [m.description for m in lead]
+    assert abs(lead[0].growth_rate - lead[1].growth_rate) < 1e-6 * abs(lead[0].growth_rate)
+
+
+def test_eigenvalues_do_not_depend_on_the_step():
+    # Central differences at two steps (ε and 3ε, relative to L): the leading
+    # growth rate agrees to 1e-6 relative, and the 8 leading non-neutral
+    # eigenvalues to 1e-6 of the spectral scale (measured 3e-8 and ~1e-9).
+    sc = ring(48, tw=1.8)
+    a = M.modes(sc, count=8, eps=M.EPS)
+    b = M.modes(sc, count=8, eps=3 * M.EPS)
+    assert a.residual < 1e-10                      # the twisted circle is an equilibrium
+    ra, rb = a.growth_rate, b.growth_rate
+    print(f"leading rate {ra:.12f} vs {rb:.12f}: {abs(ra / rb - 1):.1e}")
+    assert abs(ra / rb - 1.0) < 1e-6
+    scale = np.abs(a.spectrum).max()
+    assert mismatch(a.spectrum[:8], b.spectrum[:12]) < 1e-6 * scale
+
+
+# --- overdamped free–free rod (numerics notes §4) ---------------------------------------------
+
+def free_free_roots(count=4):
+    """The first roots of cos kL cosh kL = 1 (kL = 4.7300, 7.8532, 10.9956, 14.1372)."""
+    from scipy.optimize import brentq
+
+    f = lambda z: math.cos(z) * math.cosh(z) - 1.0         # noqa: E731
+    return [brentq(f, (k + 0.5) * math.pi - 0.5, (k + 0.5) * math.pi + 0.5) for k in range(1, count + 1)]
+
+
+def test_overdamped_free_free_bending_rates_are_A_k4_over_zeta():
+    # Straight free–free rod, overdamped, ζ⊥ = 2, ζ∥ = 1, A = 1, L = 2π, N = 96:
+    # the four slowest bending relaxation rates are A k⁴/ζ⊥ with kL the roots of
+    # cos kL cosh kL = 1, within 1 % (measured −0.09, −0.19, −0.36, −0.52 %),
+    # each twice (the two transverse planes), with 2, 3, 4, 5 nodes; the twist
+    # modes relax at (jπ/L)²/ζ_r (ω held at the free ends), within 1 %.
+    L, zeta, zr = 2 * math.pi, 2.0, 1.0
+    sc = rod(96, model__dynamics="overdamped", rod__length=L, drag__eta1=zeta, drag__tangential_ratio=0.5)
+    res = M.modes(sc, count=16)
+    bend = [m for m in res.modes if not m.neutral and m.kind == "bending"]
+    twist = [m for m in res.modes if not m.neutral and m.kind == "twist"]
+    assert len(res.neutral) == 5
+    assert all(abs(m.frequency) < 1e-9 for m in bend + twist)
+    for j, kl in enumerate(free_free_roots()):
+        expect = (kl / L) ** 4 / zeta
+        pair = bend[2 * j:2 * j + 2]
+        errs = [-m.growth_rate / expect - 1.0 for m in pair]
+        print(f"kL = {kl:.4f}: rate {-pair[0].growth_rate:.6f} vs A k⁴/ζ⊥ = {expect:.6f} ({errs[0]:+.2%})")
+        assert max(abs(e) for e in errs) < 0.01
+        assert [m.nodes for m in pair] == [j + 2, j + 2]
+    for j in range(3):
+        expect = ((j + 1) * math.pi / L) ** 2 / zr
+        assert abs(-twist[j].growth_rate / expect - 1.0) < 0.01, (j, twist[j].growth_rate, expect)
+
+
+# --- neutral modes ------------------------------------------------------------------------------
+
+NEUTRAL_CASES = {
+    # name: (scene, expected count of neutral modes)
+    "free rod": (lambda: rod(32), 5),                             # 3 translations, 2 rotations (not about its axis)
+    "free rod, overdamped": (lambda: rod(32, model__dynamics="overdamped"), 5),
+    "free ring": (lambda: ring(32, tw=1.0), 6),                   # 3 translations, 3 rotations (one about the axis)
+    "free ring, overdamped": (lambda: ring(32, tw=1.0, model__dynamics="overdamped"), 6),
+    "free ring, no spin damping": (lambda: ring(32, tw=1.0, drag__eta2=0.0), 7),    # + a uniform spin rate
+    "clamped rod": (lambda: rod(32, ends__start="clamped"), 0),
+}
+
+
+@pytest.mark.parametrize("case", list(NEUTRAL_CASES), ids=lambda c: c.replace(" ", "_").replace(",", ""))
+def test_neutral_modes_are_the_symmetries(case):
+    # The full tangent-space Jacobian (no symmetry removed) has exactly the
+    # expected number of eigenvalues with |λ| < 1e-8 of the spectral scale
+    # (measured ≤ 2e-11), and the next one is above 1e-5 of it (measured
+    # ≥ 8e-5): a gap of ≥ 3 decades. The generators `modes` removes are as many,
+    # their eigenvalues below the same 1e-8, and J annihilates them to the
+    # finite-difference noise of single entries, 1e-6 of the scale (measured
+    # ≤ 6e-8). The uniform twist shift is not in the tangent space of a ring
+    # (it changes Lk): a free ring has no seventh neutral mode.
+    make, expect = NEUTRAL_CASES[case]
+    res = M.modes(make(), count=2, keep_jacobian=True)
+    lam = np.sort(np.abs(np.linalg.eigvals(res.jacobian)))
+    scale = lam[-1]
+    small = int(np.sum(lam < 1e-8 * scale))
+    print(f"{case}: {small} of {len(lam)} below 1e-8·scale; next {lam[small] / scale:.1e}; "
+          f"neutral {[m.kind for m in res.neutral]}")
+    assert small == expect
+    assert lam[expect] > 1e-5 * scale
+    assert len(res.neutral) == expect
+    assert np.all(np.abs(res.neutral_eigenvalues) < 1e-8 * scale)
+    k = expect
+    assert np.abs(res.jacobian[:, :k]).max(initial=0.0) < 1e-6 * scale      # J S = 0 (block triangular)
+
+
+def test_link_row_is_minus_the_writhe_gradient():
+    # The tangent space of a ring keeps Lk = Tw + Wr: the x-part of its dLk row
+    # is dWr/dx (discrete Călugăreanu, via the geometric twist rate), checked
+    # against central differences of the exact polygon writhe on a non-planar
+    # ring to 1e-6 relative (measured 3e-9).
+    sc = ring(24, tw=1.0, rod__perturbation=0.05, rod__perturbation_shape="mode")
+    sim = tr.Simulation(sc)
+    rhs = M._Rhs(sim, batch=1)
+    x = sim.x.to_numpy()[0]
+    om = sim.omega.to_numpy()[0]
+    y = rhs.pack(x, np.zeros_like(x), om, np.zeros_like(om))
+    C = M.constraint_jacobian(rhs, y, sim._par_numpy()[0])
+    row = C[-1]
+    n = len(x)
+    assert np.allclose(row[6 * n:7 * n], sc.h / (2 * math.pi))
+    d = 1e-6
+    grad = np.zeros(3 * n)
+    for k in range(3 * n):
+        xp, xm = x.copy(), x.copy()
+        xp.flat[k] += d
+        xm.flat[k] -= d
+        grad[k] = (writhe(xp) - writhe(xm)) / (2 * d)
+    err = np.abs(row[:3 * n] - grad).max() / np.abs(grad).max()
+    print(f"max |dLk/dx − dWr/dx| / max |dWr/dx| = {err:.1e}")
+    assert np.abs(grad).max() > 1e-3                 # the ring is non-planar enough to test anything
+    assert err < 1e-6
+
+
+def test_spectrum_invariant_under_a_rigid_rotation_of_the_state():
+    # The spectrum of a Simulation's state does not depend on its orientation:
+    # the twisted ring rotated by an arbitrary rotation gives the same 8 leading
+    # eigenvalues to 1e-6 of the spectral scale.
+    sc = M.base_scene(ring(32, tw=1.9))
+    a = M.modes(tr.Simulation(sc), count=8)
+    sim = tr.Simulation(sc)
+    th = 0.7
+    r1 = np.array([[1, 0, 0], [0, math.cos(th), -math.sin(th)], [0, math.sin(th), math.cos(th)]])
+    r2 = np.array([[math.cos(1.1), 0, math.sin(1.1)], [0, 1, 0], [-math.sin(1.1), 0, math.cos(1.1)]])
+    x = sim.x.to_numpy()[0] @ (r2 @ r1).T + np.array([0.3, -2.0, 1.0])
+    sim.set_state(x=x, omega=sim.omega.to_numpy()[0], project=True)
+    b = M.modes(sim, count=8)
+    scale = np.abs(a.spectrum).max()
+    assert a.growth_rate > 0
+    assert abs(a.growth_rate - b.growth_rate) < 1e-6 * scale
+    assert mismatch(nonneutral(a), b.spectrum[:12]) < 1e-6 * scale
+
+
+# --- the spectrum against time stepping -----------------------------------------------------------
+
+def test_growth_rate_matches_time_stepping_above_threshold():
+    # Γ = 1, N = 48 (Tw_c(48) = 1.7557), Tw = 1.80: the leading growth rate from
+    # the spectrum against the log-slope of the out-of-plane amplitude of an
+    # RK4 run from the scene's own n = 2 perturbation (1e-6 L), fitted over
+    # t ∈ [15, 30] (the other modes decay at ≥ η/2 = 0.5 faster than the
+    # unstable pair grows): within 1 % (measured 3e-5).
+    sc = ring(48, tw=1.80, rod__perturbation=1e-6, rod__perturbation_shape="mode", run__output_interval=0.5)
+    lam = M.modes(sc, count=2).growth_rate
+    sim = tr.Simulation(sc)
+    ts, amps = [], []
+    for k in range(30, 61):
+        sim.advance_to(0.5 * k)
+        ts.append(sim.t)
+        amps.append(out_of_plane(sim.x.to_numpy()[0]))
+    rate = np.polyfit(ts, np.log(amps), 1)[0]
+    print(f"growth rate: spectrum {lam:.6f}, time-stepped {rate:.6f} ({rate / lam - 1:+.1e})")
+    assert amps[-1] < 1e-3 * sc.rod.length          # still linear
+    assert abs(rate / lam - 1.0) < 0.01
+
+
+# --- relax and output ----------------------------------------------------------------------------
+
+def test_relax_returns_a_perturbed_stable_ring_to_the_twisted_circle():
+    # Below threshold (Tw = 1.2, Γ = 1) a ring perturbed by 1e-2 L relaxes to rest
+    # (residual force < 1e-8; measured 6e-13), the planar circle (out of plane
+    # < 1e-8), with its linking number kept: the relaxed twist is the initial
+    # Tw + Wr to 1e-8. Its spectrum is then that of the exact circle at that
+    # twist (8 leading eigenvalues to 1e-6 of the spectral scale).
+    sc = ring(32, tw=1.2, rod__perturbation=1e-2)
+    sim0 = tr.Simulation(sc)
+    lk0 = sim0.diagnostics()["Lk"]
+    rel = M.relax(sc, tol=1e-9)
+    tw = np.sum(rel.omega) * sc.h / (2 * math.pi)
+    print(f"relaxed at t = {rel.t}: residual {rel.residual:.1e}, force {rel.force:.1e}; Tw {tw:.9f}, Lk0 {lk0:.9f}")
+    assert rel.converged and rel.force < 1e-8
+    assert out_of_plane(rel.x) < 1e-8
+    assert abs(tw - lk0) < 1e-8
+    a = M.modes(sc, count=8, relax=True)
+    b = M.modes(ring(32, tw=tw), count=8)
+    scale = np.abs(b.spectrum).max()
+    assert mismatch(nonneutral(a), b.spectrum[:12]) < 1e-6 * scale
+
+
+def test_write_modes_files_hold_the_modes(tmp_path):
+    # modes.csv lists every mode with its rate and frequency; each VTU holds
+    # the base state plus amplitude·L × the mode (its displacement as point
+    # data); spectrum.png is an image.
+    import meshio
+
+    res = M.modes(ring(32, tw=1.9), count=4)
+    paths = M.write_modes(res, tmp_path, amplitude=0.05)
+    rows = list(csv.DictReader(open(paths["csv"])))
+    assert len(rows) == len(res.modes) == len(paths["vtu"])
+    for row, m, vtu in zip(rows, res.modes, paths["vtu"]):
+        assert float(row["growth_rate"]) == pytest.approx(m.growth_rate, rel=1e-10, abs=1e-14)
+        assert int(row["neutral"]) == int(m.neutral)
+        mesh = meshio.read(vtu)
+        dx = mesh.point_data["mode_displacement"]
+        L = sc_len = 2 * math.pi
+        assert np.allclose(mesh.points, res.state["x"] + 0.05 * sc_len * dx / np.abs(dx).max(), atol=1e-9 * L)
+    assert rows[len(res.neutral)]["growth_rate"] and float(rows[len(res.neutral)]["growth_rate"]) > 0
+    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_threshold_spec_is_parsed_and_bad_specs_name_the_option():
+    assert M.parse_threshold("twist.total=1.6:1.9") == ("twist.total", 1.6, 1.9)
+    for bad in ("twist.total=1.9:1.6", "twist.total", "total=1:2", "twist.total=a:b"):
+        with pytest.raises(tr.UserError, match="--threshold"):
+            M.parse_threshold(bad)
