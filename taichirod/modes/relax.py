@@ -1,0 +1,108 @@
+"""Driving a scene to rest (an equilibrium to linearise about)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scene import Scene
+from ..simulation import Simulation
+from .linearise import _linearise, _Rhs, base_scene, single_thread_blas, with_values
+
+
+@dataclass
+class Relaxed:
+    """A state driven to rest. `x`, `omega`: the rest state; `residual`: the
+    max-norm of the scene's own right-hand side there with zero velocities
+    (inertial: the force per mass |F_i|/μ_i including tension, and the twist
+    rates ṁ = ω_s, ω̇; overdamped: ẋ and ω̇); `force`: max |F_i|/μ_i alone
+    (inertial) or ζ⊥|ẋ_i| (overdamped); `t`: the relaxation time used;
+    `converged`: residual ≤ tol."""
+    scene: Scene
+    x: np.ndarray
+    omega: np.ndarray
+    residual: float
+    force: float
+    t: float
+    converged: bool
+
+    def simulation_of(self, scene: Scene | None = None):
+        """A `Simulation` of `scene` (default the relaxed scene) at the rest state."""
+
+        sim = Simulation(base_scene(scene or self.scene))
+        sim.set_state(x=self.x, v=np.zeros_like(self.x), omega=self.omega, spin=np.zeros(len(self.omega)),
+                      project=True)
+        return sim
+
+
+def rest_residual(scene: Scene, x: np.ndarray, omega: np.ndarray) -> tuple[float, float]:
+    """(residual, force) of `Relaxed` for the state (x, ω) under `scene`'s dynamics."""
+    sim = Relaxed(scene, x, omega, 0.0, 0.0, 0.0, False).simulation_of(scene)
+    rhs = _Rhs(sim, batch=1)
+    xs, oms = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
+    f = rhs(rhs.pack(xs, np.zeros_like(xs), oms, np.zeros_like(oms)))[0]
+    fx, fv, fw, fm = rhs.unpack(f)
+    if scene.overdamped:
+        force = float(np.abs(fx).max()) * scene.drag.eta1
+        return float(max(np.abs(fx).max(), np.abs(fw).max())), force
+    force = float(np.linalg.norm(fv, axis=1).max())
+    return float(max(force, np.abs(fw).max(), np.abs(fm).max())), force
+
+
+def relax(scene: Scene, start: dict | None = None, tol: float = 1e-9, t_max: float = 500.0,
+          newton: int = 8) -> Relaxed:
+    """Drive a scene's state to rest, from its initial state with its
+    perturbation (or `start`: a snapshot-like dict with x and omega).
+
+    1. Time stepping: the overdamped model of the same rod (velocity =
+       mobility × force, twist by torque balance: the same rest states as the
+       inertial model, ω uniform along a ring, no inertial ringing) with the
+       implicit integrator's adaptive steps (Lk exact), until the residual of
+       `scene`'s own dynamics (`rest_residual`) stops falling, is below
+       max(tol, 1e-4) (close enough for Newton), or t_max is reached. Near rest the adaptive step hovers
+       at its stability ceiling, and the residual there stalls around 1e-8–1e-5
+       and can creep up again, so the time stepping only brings the state
+       close.
+    2. Newton's method on f = 0 in the tangent space of the overdamped
+       model's constraints (edge lengths, held ends, Lk): z = −(QᵀJQ)⁺Qᵀf
+       (least squares: the neutral directions are singular), positions then
+       projected back onto exact edge lengths; at most `newton` steps, until
+       the residual is below tol. From the nearby rest state it converges
+       quadratically (to an unstable equilibrium as well, should the
+       stepping have brought the state near one)."""
+
+    over = {"model.dynamics": "overdamped", "run.integrator": "implicit", "run.dt": "auto", "thermal.kT": 0.0,
+            "run.t_end": float(t_max)}
+    rscene = with_values(scene, over)
+    sim = Simulation(rscene)
+    if start is not None:
+        sim.set_state(x=start["x"], omega=start["omega"], project=True)
+    t, dt_check, best = 0.0, 1.0, math.inf
+    x, om = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
+    res, force = rest_residual(scene, x, om)
+    while res > max(tol, 1e-4) and t < t_max:
+        t = min(t + dt_check, t_max)
+        sim.advance_to(t)
+        xn, omn = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
+        rn, fn = rest_residual(scene, xn, omn)
+        if rn >= best:                  # stalled: keep the best state so far
+            break
+        x, om, res, force, best = xn, omn, rn, fn, rn
+        dt_check = min(2.0 * dt_check, 20.0)
+    with single_thread_blas():
+        for _ in range(newton):
+            if res <= tol:
+                break
+            sim.set_state(x=x, v=np.zeros_like(x), omega=om, spin=np.zeros(len(om)), project=True)
+            lin = _linearise(sim, batch=64)
+            z = np.linalg.lstsq(lin.A, -(lin.Q.T @ lin.f0), rcond=1e-10)[0]
+            xn, _, omn, _ = lin.rhs.unpack(lin.y0 + lin.Q @ z)
+            sim.set_state(x=xn, v=np.zeros_like(xn), omega=omn, spin=np.zeros(len(omn)), project=True)
+            xn, omn = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
+            rn, fn = rest_residual(scene, xn, omn)
+            if rn >= res:
+                break
+            x, om, res, force = xn, omn, rn, fn
+    return Relaxed(scene, x, om, res, force, t, res <= tol)
