@@ -75,6 +75,7 @@ nav:
       - Output folders and ParaView: guide/output.md
       - Sweeps (Dask): guide/sweeps.md
       - Rendering and plots: guide/rendering.md
+      - Stability (modes): guide/modes.md
   - Physics and numerics:
       - The model: physics/model.md
       - The discrete scheme: physics/scheme.md
