@@ -8,9 +8,8 @@ from .errors import BlowUpError, SceneError, UserError
 from .scene import Scene, load_scene, scene_from_dict
 from .simulation import Ensemble, Simulation
 from .sweep import sweep  # noqa: E402 - parameter sweeps on Dask (Dask is imported when a sweep runs)
+from .version import __version__
 from .writhe import linking_number, writhe
-
-__version__ = "0.1.0"
 
 __all__ = ["Scene", "SceneError", "UserError", "BlowUpError", "Simulation", "Ensemble", "load_scene", "scene_from_dict",
            "writhe", "linking_number", "sweep", "__version__"]

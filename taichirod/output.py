@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -119,9 +120,7 @@ def pvd_text(entries: list[tuple[float, str]]) -> str:
 
 def read_pvd(path: Path) -> list[tuple[float, str]]:
     """(time, relative file) entries of a PVD index."""
-    import xml.etree.ElementTree as ET
-
-    root = ET.parse(path).getroot()
+    root = ElementTree.parse(path).getroot()
     return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
 
 

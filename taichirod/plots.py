@@ -40,37 +40,17 @@ from pathlib import Path
 
 import numpy as np
 
+from . import stats
 from .errors import UserError
+from .results import load_diagnostics, load_run
+from .sweep import read_sweep_toml, read_table
 
 ENERGY_COLUMNS = ("energy", "kinetic", "spin", "bending", "twist", "contact_energy")
 MAX_S_POINTS = 4097
 
 
-def load_diagnostics(out) -> dict[str, np.ndarray]:
-    from .output import read_diagnostics
-
-    out = Path(out)
-    if not out.is_dir():
-        raise UserError(f"{out}: no such output folder" if not out.exists() else f"{out}: not a folder")
-    path = out / "diagnostics.csv"
-    if not path.is_file():
-        raise UserError(f"{out}: not a taichirod output folder (no diagnostics.csv)")
-    try:
-        d = read_diagnostics(path)
-    except Exception as exc:  # noqa: BLE001 - a broken file is the user's folder, report it in one line
-        msg = str(exc).strip().splitlines()
-        raise UserError(f"{path}: cannot read ({msg[0] if msg else type(exc).__name__})") from None
-    if "t" not in d:
-        raise UserError(f"{path}: no 't' column")
-    if len(d["t"]) == 0:
-        raise UserError(f"{path}: no rows")
-    return d
-
-
 def omega_st(out, run=None) -> dict[str, np.ndarray]:
     """ω(s, t) on a common absolute-arclength grid (see the module docstring)."""
-    from .render import load_run
-
     run = run or load_run(out)
     rows, nodes = [], []
     for f in run.frames(["twist_density"]):
@@ -219,8 +199,6 @@ def save_omega_npz(data: dict, path: Path) -> Path:
 
 
 def make_plots(out, dpi: int = 120) -> list[Path]:
-    from .render import load_run
-
     out = Path(out)
     d = load_diagnostics(out)
     run = load_run(out)
@@ -290,8 +268,6 @@ def make_stats_plots(out, t_eq: float = 0.0, dpi: int = 120) -> list[Path]:
     """tangent_correlation.png and twist_writhe_hist.png of the frames / diagnostics rows with t >= t_eq
     (see the module docstring and `taichirod.stats`); every number is computed before anything is
     written, so bad input (no frames after t_eq, a changing node count) writes nothing."""
-    from . import stats
-
     out = Path(out)
     times, x, closed = stats.load_frames(out, t_eq)
     hists = stats.histograms(out, t_eq, columns=("Tw", "Wr"))
@@ -342,8 +318,6 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Pa
     against the varied key (one key: a curve), or as a map over two keys (a
     product sweep: a grid; a zipped one: coloured points). Cases that did not
     finish (blown up, failed, pending) are marked with red crosses."""
-    from .sweep import read_sweep_toml, read_table
-
     out = Path(out)
     keys = list(read_sweep_toml(out).get("sweep", {}).get("keys", []))
     zipped = bool(read_sweep_toml(out).get("sweep", {}).get("zip", False))
@@ -420,64 +394,3 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Pa
 
 def make_sweep_plots(out, columns=None, dpi: int = 120) -> list[Path]:
     return [plot_sweep(out, c, dpi=dpi) for c in (columns or SWEEP_DEFAULT_COLUMNS)]
-
-
-def _stats_plots(args) -> list[Path]:
-    """`--stats`: make_stats_plots with the errors worded for the command line."""
-    from .stats import NoFramesError
-
-    t_eq = 0.0 if args.t_eq is None else args.t_eq
-    try:
-        return make_stats_plots(args.out, t_eq, dpi=args.dpi)
-    except NoFramesError as exc:
-        raise UserError(f"--t-eq {t_eq:g}: no {exc.where} at t >= {t_eq:g} ({exc.span})") from None
-    except UserError as exc:
-        raise UserError(f"--stats: {exc}") from None
-
-
-def cmd_plot(args) -> int:
-    if not 10 <= args.dpi <= 1200:
-        raise UserError(f"--dpi {args.dpi}: expected 10..1200")
-    columns = getattr(args, "column", None)
-    stats = getattr(args, "stats", False)
-    t_eq = getattr(args, "t_eq", None)
-    if t_eq is not None and not stats:
-        raise UserError(f"--t-eq {t_eq:g}: only with --stats")
-    if t_eq is not None and not math.isfinite(t_eq):
-        raise UserError(f"--t-eq {t_eq}: expected a finite time")
-    if (Path(args.out) / "sweep.csv").is_file():          # a sweep folder: the sweep plot
-        if stats:
-            raise UserError(f"--stats: only for a run's output folder ({args.out} is a sweep folder)")
-        paths = make_sweep_plots(args.out, columns, dpi=args.dpi)
-    else:
-        if columns:
-            raise UserError(f"--column: only for a sweep folder ({args.out} has no sweep.csv)")
-        paths = _stats_plots(args) if stats else make_plots(args.out, dpi=args.dpi)
-    for p in paths:
-        print(p)
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "plot", help="plot a run's diagnostics and ω(s,t) heat map (PNGs + omega_st.npz in OUT)",
-        description="Write energy.png, twist_writhe.png (Lk, Wr, Tw vs t), omega_st.png (ω(s,t) heat map on a "
-                    "common absolute arclength grid, NaN beyond each frame's length) and omega_st.npz "
-                    "(s, t, omega, length, nodes) inside OUT, and print their paths. On a sweep folder (one "
-                    "holding sweep.csv): sweep_<column>.png, the column's final value against the varied key "
-                    "(one key) or a map (two keys). With --stats [--t-eq T]: instead, tangent_correlation.png and "
-                    "twist_writhe_hist.png, the equilibrium statistics of the frames and rows with t >= T.")
-    p.add_argument("out", metavar="OUT", help="output folder of `taichirod run`, or a sweep folder of "
-                                              "`taichirod sweep` (then: sweep_<column>.png)")
-    p.add_argument("--dpi", type=int, default=120, help="PNG resolution (default 120)")
-    p.add_argument("--column", action="append", default=None, metavar="COL",
-                   help="sweep folder only: the sweep.csv column to draw against the varied key(s) (repeatable; "
-                        "default Wr, Tw, Lk, energy: their final values; e.g. Wr_max for the extreme)")
-    p.add_argument("--stats", action="store_true",
-                   help="instead of the default plots, write the equilibrium statistics of a thermal run: "
-                        "tangent_correlation.png (C_k vs s = k h with the fitted exp(-s/Lp), Lp ± block error) "
-                        "and twist_writhe_hist.png (Tw, Wr histograms with mean and variance), from the frames "
-                        "and diagnostics rows with t >= --t-eq")
-    p.add_argument("--t-eq", type=float, default=None, metavar="T",
-                   help="with --stats: discard frames and diagnostics rows before t = T (equilibration; default 0)")
-    p.set_defaults(func=cmd_plot)

@@ -33,31 +33,32 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from tqdm import tqdm
 
-from . import checkpoint as CK
+from .checkpoint import (BLOWUP, CHECKPOINT_NAME, FINAL, INITIAL, INTERRUPT, PERIODIC, Checkpoint,
+                         checkpoint_path, load_checkpoint, save_checkpoint)
 from .errors import BlowUpError, SceneError, UserError
+from .health import (CONTACT_SHARE, EDGE_ERROR_LIMIT, ENERGY_GROWTH_LIMIT, GROWING_ENERGY_LIMIT,  # noqa: F401
+                     GROWTH_STEP_LIMIT, THERMAL_ENERGY_CAP, check_health, energy_limit, likely_cause,
+                     next_energy_reference)
+from .integrators.step_size import DT_FLOOR_PER_FRAME, contact_dt_limit, stable_dt_estimate  # noqa: F401
+from .locks import LOCK_NAME, FolderLock
 from .output import OutputWriter, read_diagnostics
-from .scene import AUTO, Scene, contact_dt_limit, scene_from_toml, stable_dt_estimate
+from .scene import AUTO, Scene, scene_from_toml
 from .simulation import Simulation
-
-# Blow-up bounds checked at every output time.
-EDGE_ERROR_LIMIT = 1e-4      # relative edge-length error
-ENERGY_GROWTH_LIMIT = 1e-3   # relative rise of the total energy above its running minimum (no growth)
-GROWING_ENERGY_LIMIT = 100.0  # growing rod (growth.rate > 0 feeds energy in): rise over the previous frame
-THERMAL_ENERGY_CAP = 50.0     # thermal runs: energy above the start's + this·N·kT is a blow-up
-CONTACT_SHARE = 0.1          # contact energy above this share of the total: blame the contact
-GROWTH_STEP_LIMIT = 0.05     # growth r·dt per step above this: blame growth.rate
 
 DEFAULT_CHECKPOINT_EVERY = 10
 CHUNK_WALL_S = 0.2           # wall time per kernel launch between signal / progress checks
+FIRST_CHUNK_STEPS = 16       # steps of the first launch (it also compiles the kernels: no rate from it)
+CHUNK_GROWTH_MAX = 4.0       # a launch at most this many times the last one's steps
+MAX_CHUNK_STEPS = 1_000_000  # steps per launch at most (a cheap rod still checks signals now and then)
+FRAME_ROUNDING = 1e-9        # t_end / output_interval within this of an integer: that many frames, not one more
 
 # Resource bounds (the scene schema has no upper limits; a run past these would
 # exhaust memory or never finish, so it is refused like any bad value).
 MAX_NODES = 10_000_000
 MAX_FRAMES = 1_000_000
 MAX_STEPS = 10**12
-
-LOCK_NAME = ".taichirod.lock"
 
 # what NaN/inf raise once they reach Python code (int(nan), math.log(inf) ...)
 NUMERIC_ERRORS = (ArithmeticError, ValueError)
@@ -91,7 +92,7 @@ class RunInterrupted(Exception):
 # -- scene checks ------------------------------------------------------------
 def output_frames(scene: Scene) -> int:
     """Number of output intervals (frames after frame 0)."""
-    return max(1, math.ceil(scene.run.t_end / scene.run.output_interval - 1e-9))
+    return max(1, math.ceil(scene.run.t_end / scene.run.output_interval - FRAME_ROUNDING))
 
 
 def preflight(scene: Scene) -> None:
@@ -147,7 +148,7 @@ def load_resume_scene(out, t_end: float | None = None) -> Scene:
     out = Path(out)
     if not out.is_dir():
         raise UserError(f"--resume: {out} is not a folder")
-    ckpt = CK.load_checkpoint(CK.checkpoint_path(out))
+    ckpt = load_checkpoint(checkpoint_path(out))
     scene_file = out / "scene.toml"
     if not scene_file.is_file():
         raise UserError(f"--resume: {scene_file} is missing")
@@ -161,7 +162,7 @@ def load_resume_scene(out, t_end: float | None = None) -> Scene:
     return scene
 
 
-def check_resume_scene(scene: Scene, ckpt: CK.Checkpoint, where="the scene") -> None:
+def check_resume_scene(scene: Scene, ckpt: Checkpoint, where="the scene") -> None:
     try:
         saved = scene_from_toml(ckpt.scene_toml, name=scene.name, source="checkpoint")
     except SceneError as exc:
@@ -188,7 +189,7 @@ def _entries(out: Path) -> list[Path]:
 
 def looks_like_output(out: Path) -> bool:
     return ((out / "scene.toml").is_file() or (out / "diagnostics.csv").is_file()
-            or (out / CK.CHECKPOINT_NAME).is_file() or any(out.glob("*.pvd")))
+            or (out / CHECKPOINT_NAME).is_file() or any(out.glob("*.pvd")))
 
 
 def refuse_existing(out: Path, force: bool) -> None:
@@ -198,7 +199,7 @@ def refuse_existing(out: Path, force: bool) -> None:
     if not out.exists() or not _entries(out):
         return
     if not force:
-        hint = (f" or --resume {out} to continue it" if (out / CK.CHECKPOINT_NAME).is_file() else "")
+        hint = (f" or --resume {out} to continue it" if (out / CHECKPOINT_NAME).is_file() else "")
         raise UserError(f"output folder {out} exists and is not empty: pass --force to overwrite it{hint}")
     if not looks_like_output(out):
         raise UserError(f"--force: {out} does not look like a taichirod output folder (no scene.toml, "
@@ -213,33 +214,7 @@ def _clear(out: Path) -> None:
             p.unlink()
 
 
-class _FolderLock:
-    """An exclusive lock on an output folder (flock; a no-op where unsupported)."""
-
-    def __init__(self, out: Path):
-        self.path = Path(out) / LOCK_NAME
-        self.fh = None
-        try:
-            import fcntl
-        except ImportError:       # not POSIX
-            return
-        fh = open(self.path, "a+")
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            raise UserError(f"output folder {out} is being written by another taichirod process "
-                            f"(lock {self.path})") from None
-        self.fh = fh
-
-    def release(self) -> None:
-        if self.fh is not None:
-            try:
-                self.path.unlink()
-            except OSError:
-                pass
-            self.fh.close()
-            self.fh = None
+_FolderLock = FolderLock      # the name tests/test_reliability.py uses
 
 
 class _Signals:
@@ -273,94 +248,217 @@ class _Signals:
         return False
 
 
-# -- health --------------------------------------------------------------------
-def likely_cause(scene: Scene, dt: float, diag: dict | None = None, contact: bool = False) -> str:
-    """One clause naming the scene key most likely responsible for a blow-up."""
-    est = stable_dt_estimate(scene)
-    growth = getattr(scene, "growth", None)
-    rate = float(getattr(growth, "rate", 0.0) or 0.0) if growth is not None else 0.0
-    if not rate * dt <= GROWTH_STEP_LIMIT:
-        return (f"growth.rate = {rate:.3g} is likely too fast for the step (h grows by e^(r·dt) = "
-                f"e^{rate * dt:.3g} per step): lower growth.rate or run.dt")
-    if getattr(scene.run, "integrator", "rk4") == "implicit":
-        if _kT(scene) > 0.0:
-            dt_part = (f"run.dt = {dt:.3g} is likely too large for the thermal scheme's explicit part (the "
-                       f"curvature of a rough thermal chain, the Fixman force): lower run.dt")
-            if getattr(scene.thermal, "scheme", "midpoint") == "euler":
-                dt_part += ', or use thermal.scheme = "midpoint" (steps 16–32× longer at the same bias)'
-        elif scene.run.dt == AUTO:
-            dt_part = (f'the adaptive step (run.dt = "auto", dt = {dt:.3g}, run.rtol = {scene.run.rtol:g}) could not '
-                       f"follow the motion: lower run.rtol or set run.dt_max")
-        else:
-            dt_part = (f"run.dt = {dt:.3g} is likely too large for the explicit parts of the implicit integrator "
-                       f'(twist–bending coupling, curvature, contact): lower run.dt or use run.dt = "auto"')
-    elif scene.run.dt == AUTO:
-        dt_part = (f'run.dt = "auto" (dt = {dt:.3g} from run.dt_safety = {scene.run.dt_safety:g}) is likely too '
-                   f"large: lower run.dt_safety or set a smaller run.dt")
-    else:
-        dt_part = (f"run.dt = {dt:.3g} is likely too large ({dt / est:.2g}x the stability estimate {est:.3g} for "
-                   f"h = {scene.h:.3g}, Γ = {scene.material.gamma:g}): lower run.dt or use run.dt = \"auto\"")
-    if contact:
-        sec = getattr(scene, "contact", None)
-        key = "contact.strength" if sec is not None and hasattr(sec, "strength") else "[contact]"
-        ce = float(diag.get("contact_energy", 0.0)) if diag else 0.0
-        e = float(diag.get("energy", 0.0)) if diag else 0.0
-        if not math.isfinite(ce) or (math.isfinite(e) and ce > CONTACT_SHARE * abs(e)):
-            return f"the contact is likely too stiff for this step: lower {key} or run.dt ({dt_part})"
-        return f"{dt_part}, or the contact is too stiff for it (lower {key})"
-    return dt_part
+# -- the run loop (one home: `run_scene` and a sweep's batches) ---------------------------------
+def _finite_state(snaps) -> bool:
+    return all(np.all(np.isfinite(s[k])) for s in snaps for k in ("x", "v", "omega"))
 
 
-def _kT(scene: Scene) -> float:
-    th = getattr(scene, "thermal", None)
-    return float(getattr(th, "kT", 0.0) or 0.0) if th is not None else 0.0
-
-
-def _growing(scene: Scene) -> bool:
-    growth = getattr(scene, "growth", None)
-    return growth is not None and float(getattr(growth, "rate", 0.0) or 0.0) > 0
-
-
-def energy_limit(scene: Scene) -> float:
-    """Allowed relative rise of the energy over the reference `e_ref`: the
-    viscous dynamics dissipate, so the reference is the running minimum and
-    the bound tight; prescribed growth feeds energy in, so for a growing rod
-    the reference is the previous frame and only a runaway (x100 within one
-    output interval, as an unstable step gives) counts."""
-    return GROWING_ENERGY_LIMIT if _growing(scene) else ENERGY_GROWTH_LIMIT
-
-
-def next_energy_reference(scene: Scene, e_ref: float, energy: float) -> float:
-    return energy if _growing(scene) else min(e_ref, energy)
-
-
-def check_health(diag: dict, snap: dict, e_ref: float, scene: Scene, dt: float,
-                 contact: bool = False) -> str | None:
-    """Returns why the run looks blown up (with the likely cause), or None."""
-    finite = all(np.all(np.isfinite(snap[k])) for k in ("x", "v", "omega", "spin")) and all(
-        math.isfinite(diag[k]) for k in ("energy", "Tw", "edge_error"))
-    if not finite:
-        what = "non-finite state (NaN/inf)"
-    elif diag["edge_error"] > EDGE_ERROR_LIMIT:
-        what = f"edge-length error {diag['edge_error']:.2e} exceeds {EDGE_ERROR_LIMIT:g}"
-    elif _kT(scene) > 0.0:
-        # a heat bath: the energy fluctuates about ≈ 3N·kT/2; far above it is a blow-up
-        cap = abs(e_ref) + THERMAL_ENERGY_CAP * scene.rod.nodes * _kT(scene)
-        if diag["energy"] > cap:
-            what = (f"energy {diag['energy']:.6g} is above {cap:.6g} ({THERMAL_ENERGY_CAP:g}·N·kT over the start; "
-                    f"equipartition gives ≈ 3N·kT/2)")
-        else:
-            return None
-    elif diag["energy"] > e_ref * (1.0 + energy_limit(scene)) + 1e-12 and not getattr(scene, "has_ends", False):
-        # ([ends]: turned clamps and end loads work on the rod without bound; the state and
-        # edge checks above and the integrator's own step failure still apply)
-        what = f"energy rose from {e_ref:.6g} to {diag['energy']:.6g} (> {energy_limit(scene):g} relative)"
-    else:
+def write_first_frames(sim, writers) -> list[dict] | None:
+    """Frame 0 and its diagnostics row of every rod of `sim` (a `Simulation` or an `Ensemble`, one
+    writer per rod); None, writing nothing, when the initial state is not finite."""
+    with np.errstate(all="ignore"):
+        snaps = sim.snapshots()
+        diags = [sim.diagnostics(s, rod=b) for b, s in enumerate(snaps)]
+    if not _finite_state(snaps):
         return None
-    return f"{what}; {likely_cause(scene, dt, diag, contact)}"
+    for writer, snap, diag in zip(writers, snaps, diags):
+        writer.write_frame(snap)
+        writer.write_row(diag)
+    return diags
+
+
+def rod_checkpoint(state: dict, writer: OutputWriter, e_ref: float, scene_toml: str, reason: str, arch: str,
+                   checkpoint_every: int, complete: bool = False) -> Checkpoint:
+    """The checkpoint of one rod's folder: its state, its writer's position and its health reference."""
+    return Checkpoint(state=state, frame=writer.frame_count - 1, writer=writer.state(), e_ref=e_ref,
+                      scene_toml=scene_toml, reason=reason, complete=complete,
+                      extra={"arch": arch, "checkpoint_every": checkpoint_every})
+
+
+def _next_chunk(chunk: int, wall: float) -> int:
+    """Steps of the next launch: about CHUNK_WALL_S of wall time at the last launch's rate."""
+    target = CHUNK_WALL_S * chunk / max(wall, 1e-9)
+    return int(min(max(1.0, target), CHUNK_GROWTH_MAX * chunk, MAX_CHUNK_STEPS))
+
+
+def _advance(sim, t_target: float, chunk: int, scene: Scene, contact: bool, fail) -> int:
+    """One launch of at most `chunk` steps towards `t_target`; returns the next launch's steps."""
+    wall = time.perf_counter()
+    try:
+        with np.errstate(all="ignore"):
+            sim.advance(t_target, chunk)
+    except NUMERIC_ERRORS as exc:     # NaN/inf reached Python code (e.g. regridding)
+        fail(sim.t, f"the integration failed ({type(exc).__name__}: {exc}); "
+                    f"{likely_cause(scene, sim.dt, None, contact)}")
+    if sim.failed:
+        fail(sim.t, f"the adaptive step fell below {DT_FLOOR_PER_FRAME * scene.run.output_interval:.3g} "
+                    f"(rejected {sim.rejected} attempts); {likely_cause(scene, sim.dt, None, contact)}")
+    return _next_chunk(chunk, time.perf_counter() - wall)
+
+
+def _checked_frame(sim, scenes: list, e_refs: list, contact: bool, fail) -> tuple[list, list]:
+    """Every rod's snapshot and diagnostics at an output time, each rod's health checked."""
+    try:
+        with np.errstate(all="ignore"):
+            snaps = sim.snapshots()
+            diags = [sim.diagnostics(s, rod=b) for b, s in enumerate(snaps)]
+            whys = [check_health(diags[b], snaps[b], e_refs[b], scenes[b], snaps[b]["dt"], contact)
+                    for b in range(len(snaps))]
+    except NUMERIC_ERRORS as exc:
+        whys = [f"the diagnostics failed ({type(exc).__name__}: {exc}); "
+                f"{likely_cause(scenes[0], sim.dt, None, contact)}"]
+    why = next((w for w in whys if w is not None), None)
+    if why is not None:
+        fail(sim.t, why)
+    return snaps, diags
+
+
+def run_frames(sim, scenes: list, writers: list, e_refs: list, first: int, last: int, fail,
+               on_chunk: Callable[[bool], None] | None = None,
+               on_frame: Callable[[int, list], None] | None = None) -> list | None:
+    """The run loop: for output frames `first`..`last`, advance every rod of `sim` (a `Simulation`,
+    or an `Ensemble` with one scene and writer per rod) to the frame's time in launches of about
+    CHUNK_WALL_S wall seconds, check each rod's health and write each rod's frame and diagnostics
+    row; `e_refs` (each rod's health reference) is updated in place.
+
+    `fail(t, why)` must raise (a lone run: a `BlowUpError` with a checkpoint; a batch: it gives up).
+    `on_chunk(first_launch)` runs after each launch (progress, signals), `on_frame(k, diags)` after
+    frame k is written. Returns the last frame's diagnostics (None when no frame was due)."""
+    scene = scenes[0]
+    contact = bool(getattr(sim, "contact", False))
+    chunk, first_launch, diags = FIRST_CHUNK_STEPS, True, None
+    for k in range(first, last + 1):
+        t_target = min(k * scene.run.output_interval, scene.run.t_end)
+        while not sim.reached(t_target):
+            chunk = _advance(sim, t_target, chunk, scene, contact, fail)
+            if on_chunk is not None:
+                on_chunk(first_launch)
+            first_launch = False
+        snaps, diags = _checked_frame(sim, scenes, e_refs, contact, fail)
+        for b, (writer, snap, diag) in enumerate(zip(writers, snaps, diags)):
+            e_refs[b] = next_energy_reference(scenes[b], e_refs[b], diag["energy"])
+            writer.write_frame(snap)
+            writer.write_row(diag)
+        if on_frame is not None:
+            on_frame(k, diags)
+    return diags
 
 
 # -- the run ---------------------------------------------------------------------
+def _claim_folder(scene: Scene, out: Path, force: bool, resume: bool) -> Checkpoint | None:
+    """Check that `out` may be written (changing nothing); the checkpoint to resume from, if resuming."""
+    if not resume:
+        refuse_existing(out, force)          # before anything changes
+        return None
+    if force:
+        raise UserError("--resume and --force exclude each other")
+    ckpt = load_checkpoint(checkpoint_path(out))
+    check_resume_scene(scene, ckpt)
+    return ckpt
+
+
+def _make_simulation(scene: Scene, arch: str) -> Simulation:
+    try:
+        with np.errstate(all="ignore"):
+            return Simulation(scene, arch=arch)
+    except NUMERIC_ERRORS as exc:      # valid but absurd values (e.g. rod.length = 1e308)
+        raise SceneError("", f"cannot set up the rod from these scene values "
+                             f"({type(exc).__name__}: {exc})") from None
+
+
+class _Run:
+    """One `run_scene` in progress: its simulation, writer, health reference and checkpoints."""
+
+    def __init__(self, scene: Scene, out: Path, arch: str, checkpoint_every: int, sig: "_Signals"):
+        self.scene, self.out, self.sig, self.checkpoint_every = scene, out, sig, checkpoint_every
+        self.sim = _make_simulation(scene, arch)
+        self.ck_path = checkpoint_path(out)
+        self.scene_toml = scene.to_toml()
+        self.writer = None
+        self.bar = None
+        self.e_refs = [0.0]                 # the health check's energy reference (`run_frames` updates it)
+        self.good_state = None
+
+    def save(self, reason: str, state=None, complete: bool = False) -> None:
+        state = self.sim.state_dict() if state is None else state
+        save_checkpoint(self.ck_path, rod_checkpoint(state, self.writer, self.e_refs[0], self.scene_toml, reason,
+                                                     self.sim.arch, self.checkpoint_every, complete))
+
+    def blow_up(self, t_bad: float, why: str):
+        self.save(BLOWUP, state=self.good_state)
+        t_good, f_good = self.writer.entries[-1]
+        raise BlowUpError(f"run stopped at t = {t_bad:.6g}: {why}; the last good frame is "
+                          f"{self.out / f_good} (t = {t_good:.6g}), its state is in {self.ck_path}")
+
+    def check_signal(self) -> None:
+        if self.sig.signum is None:
+            return
+        if self.bar is not None:
+            self.bar.close()
+        self.save(INTERRUPT)
+        raise RunInterrupted(self.sig.signum, self.sim.t, self.out, self.ck_path)
+
+    def start(self, ckpt: Checkpoint | None) -> dict:
+        """The writer opened, fresh (frame 0 written, the initial checkpoint) or at the checkpoint;
+        returns the last diagnostics row."""
+        scene = self.scene
+        if ckpt is not None:
+            self.sim.load_state_dict(ckpt.state)
+            self.writer = OutputWriter(self.out, scene.name, scene.closed, resume_state=ckpt.writer)
+            if scene.run.t_end != _ckpt_t_end(ckpt):
+                self.writer.write_scene(self.scene_toml)
+            self.e_refs[0] = ckpt.e_ref
+            return _last_row(self.writer)
+        self.writer = OutputWriter(self.out, scene.name, scene.closed)
+        self.writer.write_scene(self.scene_toml)
+        diags = write_first_frames(self.sim, [self.writer])
+        if diags is None:
+            self.writer.close()
+            raise BlowUpError("the initial state (t = 0) is not finite (NaN/inf): check the [rod] and "
+                              "[twist] values; no frame was written")
+        self.e_refs[0] = diags[0]["energy"]
+        self.save(INITIAL)
+        return diags[0]
+
+    def on_chunk(self, first_launch: bool) -> None:
+        sim, bar = self.sim, self.bar
+        if bar is not None:
+            bar.n = round(sim.t, 10)
+            if first_launch:       # the first launch compiled the kernels: no rate from it
+                _restart_rate(bar)
+            bar.set_postfix_str(f"t={sim.t:.4g} dt={sim.dt:.3g} steps={sim.nsteps}", refresh=False)
+            bar.refresh()
+        self.check_signal()
+
+    def advance(self, first: int, last: int, progress: bool, on_frame) -> dict | None:
+        """Frames `first`..`last` (a checkpoint every `checkpoint_every` frames, signals checked), then
+        the final checkpoint; returns the last frame's diagnostics."""
+        every = self.checkpoint_every
+
+        def frame_written(k, diags):
+            self.good_state = self.sim.state_dict()
+            if on_frame is not None:
+                on_frame(k, diags[0])
+            if every and k % every == 0 and k < last:
+                self.save(PERIODIC, state=self.good_state)
+            self.check_signal()
+
+        self.good_state = self.sim.state_dict()
+        self.bar = _progress(self.scene.run.t_end, progress, self.sim.t)
+        self.check_signal()
+        diags = run_frames(self.sim, [self.scene], [self.writer], self.e_refs, first, last, self.blow_up,
+                           on_chunk=self.on_chunk, on_frame=frame_written)
+        self.save(FINAL, state=self.good_state, complete=True)
+        return None if diags is None else diags[0]
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        if self.writer is not None:
+            self.writer.close()
+
+
 def run_scene(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", force: bool = False,
               progress: bool = True, resume: bool = False, checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY,
               on_frame: Callable[[int, dict], None] | None = None) -> RunResult:
@@ -374,144 +472,32 @@ def run_scene(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", forc
     checkpoint_every = int(checkpoint_every)
     if checkpoint_every < 0:
         raise UserError(f"--checkpoint-every: expected an integer >= 0, got {checkpoint_every}")
-    ckpt = None
-    if resume:
-        if force:
-            raise UserError("--resume and --force exclude each other")
-        ckpt = CK.load_checkpoint(CK.checkpoint_path(out))
-        check_resume_scene(scene, ckpt)
-    else:
-        refuse_existing(out, force)          # before anything changes
+    ckpt = _claim_folder(scene, out, force, resume)
     out.mkdir(parents=True, exist_ok=True)
-    lock = _FolderLock(out)
-    bar = None
+    lock = FolderLock(out)
     try:
         if not resume:
             _clear(out)
         with _Signals() as sig:
             wall0 = time.perf_counter()
+            run = _Run(scene, out, arch, checkpoint_every, sig)
+            diag = run.start(ckpt)
             try:
-                with np.errstate(all="ignore"):
-                    sim = Simulation(scene, arch=arch)
-            except NUMERIC_ERRORS as exc:      # valid but absurd values (e.g. rod.length = 1e308)
-                raise SceneError("", f"cannot set up the rod from these scene values "
-                                     f"({type(exc).__name__}: {exc})") from None
-            ck_path = CK.checkpoint_path(out)
-            scene_toml = scene.to_toml()
-
-            def save(reason, state=None, complete=False):
-                CK.save_checkpoint(ck_path, CK.Checkpoint(
-                    state=sim.state_dict() if state is None else state, frame=writer.frame_count - 1,
-                    writer=writer.state(), e_ref=e_ref, scene_toml=scene_toml, reason=reason, complete=complete,
-                    extra={"arch": sim.arch, "checkpoint_every": checkpoint_every}))
-
-            def blow_up(t_bad, why):
-                save(CK.BLOWUP, state=good_state)
-                t_good, f_good = writer.entries[-1]
-                raise BlowUpError(f"run stopped at t = {t_bad:.6g}: {why}; the last good frame is "
-                                  f"{out / f_good} (t = {t_good:.6g}), its state is in {ck_path}")
-
-            def interrupted():
-                if sig.signum is None:
-                    return
-                if bar is not None:
-                    bar.close()
-                save(CK.INTERRUPT)
-                raise RunInterrupted(sig.signum, sim.t, out, ck_path)
-
-            if resume:
-                sim.load_state_dict(ckpt.state)
-                writer = OutputWriter(out, scene.name, scene.closed, resume_state=ckpt.writer)
-                if scene.run.t_end != _ckpt_t_end(ckpt):
-                    writer.write_scene(scene_toml)
-                e_ref = ckpt.e_ref
-                diag = _last_row(writer)
-            else:
-                writer = OutputWriter(out, scene.name, scene.closed)
-                writer.write_scene(scene_toml)
-                with np.errstate(all="ignore"):
-                    snap = sim.snapshot()
-                    diag = sim.diagnostics(snap)
-                if not all(np.all(np.isfinite(snap[k])) for k in ("x", "v", "omega")):
-                    writer.close()
-                    raise BlowUpError("the initial state (t = 0) is not finite (NaN/inf): check the [rod] and "
-                                      "[twist] values; no frame was written")
-                writer.write_frame(snap)
-                writer.write_row(diag)
-                e_ref = diag["energy"]
-                save(CK.INITIAL)
-            try:
-                k0 = writer.frame_count
-                n_out = output_frames(scene)
-                if resume and k0 > n_out:
-                    save(CK.FINAL, complete=True)
-                    return RunResult(out, writer.frame_count, sim.nsteps, time.perf_counter() - wall0, diag,
-                                     resumed_from=ckpt.t, already_complete=True, checkpoint=ck_path)
-                good_state = sim.state_dict()
-                bar = _progress(scene.run.t_end, progress, sim.t)
-                chunk = 16
-                first_chunk = True
-                interrupted()
-                for k in range(k0, n_out + 1):
-                    t_target = min(k * scene.run.output_interval, scene.run.t_end)
-                    while not sim.reached(t_target):
-                        m = chunk
-                        w = time.perf_counter()
-                        try:
-                            with np.errstate(all="ignore"):
-                                sim.advance(t_target, m)
-                        except NUMERIC_ERRORS as exc:     # NaN/inf reached Python code (e.g. regridding)
-                            blow_up(sim.t, f"the integration failed ({type(exc).__name__}: {exc}); "
-                                           f"{likely_cause(scene, sim.dt, None, bool(getattr(sim, 'contact', False)))}")
-                        if sim.failed:
-                            blow_up(sim.t, f"the adaptive step fell below {1e-12 * scene.run.output_interval:.3g} "
-                                           f"(rejected {sim.rejected} attempts); "
-                                           f"{likely_cause(scene, sim.dt, None, bool(getattr(sim, 'contact', False)))}")
-                        w = time.perf_counter() - w
-                        # about CHUNK_WALL_S per launch (growing at most 4x at a time)
-                        target = CHUNK_WALL_S * m / max(w, 1e-9)
-                        chunk = int(min(max(1.0, target), 4.0 * chunk, 1_000_000))
-                        if bar is not None:
-                            bar.n = round(sim.t, 10)
-                            if first_chunk:       # the first launch compiled the kernels: no rate from it
-                                _restart_rate(bar)
-                            bar.set_postfix_str(f"t={sim.t:.4g} dt={sim.dt:.3g} steps={sim.nsteps}", refresh=False)
-                            bar.refresh()
-                        first_chunk = False
-                        interrupted()
-                    try:
-                        with np.errstate(all="ignore"):
-                            snap = sim.snapshot()
-                            diag = sim.diagnostics(snap)
-                            why = check_health(diag, snap, e_ref, scene, sim.dt,
-                                               bool(getattr(sim, "contact", False)))
-                    except NUMERIC_ERRORS as exc:
-                        why = (f"the diagnostics failed ({type(exc).__name__}: {exc}); "
-                               f"{likely_cause(scene, sim.dt, None, bool(getattr(sim, 'contact', False)))}")
-                    if why is not None:
-                        blow_up(sim.t, why)
-                    e_ref = next_energy_reference(scene, e_ref, diag["energy"])
-                    writer.write_frame(snap)
-                    writer.write_row(diag)
-                    good_state = sim.state_dict()
-                    if on_frame is not None:
-                        on_frame(k, diag)
-                    if checkpoint_every and k % checkpoint_every == 0 and k < n_out:
-                        save(CK.PERIODIC, state=good_state)
-                    interrupted()
-                save(CK.FINAL, state=good_state, complete=True)
+                first, last = run.writer.frame_count, output_frames(scene)
+                if resume and first > last:
+                    run.save(FINAL, complete=True)
+                    return RunResult(out, run.writer.frame_count, run.sim.nsteps, time.perf_counter() - wall0,
+                                     diag, resumed_from=ckpt.t, already_complete=True, checkpoint=run.ck_path)
+                diag = run.advance(first, last, progress, on_frame) or diag
             finally:
-                if bar is not None:
-                    bar.close()
-                    bar = None
-                writer.close()
+                run.close()
     finally:
         lock.release()
-    return RunResult(out, writer.frame_count, sim.nsteps, time.perf_counter() - wall0, diag,
-                     resumed_from=ckpt.t if ckpt is not None else None, checkpoint=ck_path)
+    return RunResult(out, run.writer.frame_count, run.sim.nsteps, time.perf_counter() - wall0, diag,
+                     resumed_from=ckpt.t if ckpt is not None else None, checkpoint=run.ck_path)
 
 
-def _ckpt_t_end(ckpt: CK.Checkpoint) -> float:
+def _ckpt_t_end(ckpt: Checkpoint) -> float:
     return float(tomllib.loads(ckpt.scene_toml)["run"]["t_end"])
 
 
@@ -523,8 +509,6 @@ def _last_row(writer: OutputWriter) -> dict:
 def _progress(total: float, enabled: bool, start: float = 0.0):
     if not enabled:
         return None
-    from tqdm import tqdm
-
     bar = tqdm(total=total, unit="t", unit_scale=False, file=sys.stderr, dynamic_ncols=True,
                bar_format="{l_bar}{bar}| t={n:.3g}/{total:.3g} [{elapsed}<{remaining}] {postfix}")
     bar.n = round(start, 10)

@@ -45,14 +45,16 @@ fit) are only approximate there (good for Lp << L); R^2 is refused.
 
 from __future__ import annotations
 
-import functools
 import math
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from .chain import (discrete_joint_cos, discrete_joint_energy, discrete_persistence_length,  # noqa: F401 - re-exported
+                    matched_bending_stiffness)
 from .errors import UserError
+from .results import load_diagnostics, load_run
 
 __all__ = [
     "NoFramesError", "load_frames", "edge_tangents", "tangent_correlation", "persistence_length",
@@ -85,8 +87,6 @@ def load_frames(out, t_eq: float = 0.0):
     OUT/scene.toml when the folder has one. Raises UserError (one line) when OUT is not an output
     folder, no frame has t >= t_eq, or the node count changes between the frames (a growing or
     regridded rod: these statistics need one fixed discretisation)."""
-    from .render import load_run
-
     t_eq = float(t_eq)
     if math.isnan(t_eq):
         raise UserError("t_eq: expected a number, got nan")
@@ -313,8 +313,6 @@ def histograms(out, t_eq: float = 0.0, columns=("Tw", "Wr"), bins: int = 40) -> 
     mean = (1/n) sum y, var = (1/(n-1)) sum (y - mean)^2 over the n rows (non-finite values are
     skipped). Rows are correlated in time: use block_mean for the error of the mean. Raises
     UserError when the folder has no diagnostics.csv, a column is missing, or no row has t >= t_eq."""
-    from .plots import load_diagnostics
-
     d = load_diagnostics(out)
     t_eq = float(t_eq)
     sel = d["t"] >= t_eq
@@ -336,104 +334,7 @@ def histograms(out, t_eq: float = 0.0, columns=("Tw", "Wr"), bins: int = 40) -> 
 
 
 # --------------------------------------------------------------------------- exact references
-
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
-
-
-def _panels(beta: float):
-    """Nodes v = βw and weights e^{-v}·dv of composite 24-point Gauss-Legendre on 80 geometrically
-    graded panels in v from 1e-8 min(1, β) to v = 60 (the tail beyond is < 1e-26 of the integrals)
-    and one panel [0, 1e-8 min(1, β)]: the quadrature of ∫_0^∞ e^{-βw} g(w) dw = ∫ e^{-v} g(v/β) dv/β."""
-    s = min(1.0, beta)
-    brk = np.concatenate([[0.0], np.geomspace(1e-8 * s, 60.0, 80)])
-    a, b = brk[:-1, None], brk[1:, None]
-    v = 0.5 * (b - a) * _GL_X[None] + 0.5 * (b + a)
-    return v, np.exp(-v) * 0.5 * (b - a) * _GL_W[None]
-
-
-def _laplace_pair(beta: float):
-    """β·(N, D), N = ∫_0^∞ e^{-βw} (1-w)/(1+w)^3 dw, D = ∫_0^∞ e^{-βw} /(1+w)^2 dw (`_panels`)."""
-    v, ew = _panels(beta)
-    w = v / beta
-    n = float(np.sum(ew * (1 - w) / (1 + w) ** 3))
-    d = float(np.sum(ew / (1 + w) ** 2))
-    return n, d
-
-
-def discrete_joint_cos(A_over_kT: float, h: float) -> float:
-    """<cos phi> of one joint of the discrete chain in the stiff ensemble.
-
-    With the joint energy (2A/h) tan^2(phi/2) and density ∝ exp(-β tan^2(phi/2)) sin(phi),
-    β = 2 A / (h kT), the substitution w = tan^2(phi/2) (cos phi = (1-w)/(1+w),
-    sin phi dphi = 2 dw/(1+w)^2) maps [0, pi) to [0, ∞) with a smooth integrand:
-
-        <cos phi> = ∫ e^{-βw} (1-w)/(1+w)^3 dw / ∫ e^{-βw} /(1+w)^2 dw
-                  = 1/D - 1 - β,   D = 1 - β e^β E_1(β),
-
-    computed by composite Gauss-Legendre quadrature (relative accuracy ~1e-14; the phi -> pi end,
-    where tan blows up and the weight vanishes, is w -> ∞ and needs no special care). Limits:
-    β -> 0 gives 0 (isotropic joint); small h (ε = h kT / A -> 0)
-
-        <cos phi> = 1 - ε + 2 ε^2 - 5.5 ε^3 + O(ε^4).
-    """
-    a, h = float(A_over_kT), float(h)
-    if not (a > 0 and h > 0) or not math.isfinite(a / h):
-        raise ValueError(f"discrete_joint_cos: expected A/kT > 0 and h > 0, got {a}, {h}")
-    beta = 2.0 * a / h
-    n, d = _laplace_pair(beta)
-    return n / d
-
-
-def discrete_joint_energy(A_over_kT: float, h: float) -> float:
-    """<E_joint>/kT of one joint of the discrete chain in the stiff ensemble, E_joint = (2A/h) tan^2(phi/2)
-    (the bending energy (A/2h)|κb|^2 of one vertex): with β = 2A/(h kT) and w = tan^2(phi/2),
-
-        <E_joint>/kT = β <w> = β ∫ w e^{-βw} /(1+w)^2 dw / ∫ e^{-βw} /(1+w)^2 dw,
-
-    by the same graded Gauss–Legendre panels as `discrete_joint_cos`. Limits: 1 - ε + O(ε^2) with
-    ε = h kT/A (two quadratic degrees of freedom, kT/2 each, as h -> 0); -> 0 like β ln(1/β) as β -> 0."""
-    a, h = float(A_over_kT), float(h)
-    if not (a > 0 and h > 0) or not math.isfinite(a / h):
-        raise ValueError(f"discrete_joint_energy: expected A/kT > 0 and h > 0, got {a}, {h}")
-    beta = 2.0 * a / h
-    v, ew = _panels(beta)
-    w = v / beta
-    return float(np.sum(ew * v / (1 + w) ** 2) / np.sum(ew / (1 + w) ** 2))
-
-
-def discrete_persistence_length(A_over_kT: float, h: float) -> float:
-    """The discrete chain's effective persistence length Lp_eff = -h / ln<cos phi>, the decay length
-    of C_k = <cos phi>^k in arclength s = k h; Lp_eff = (A/kT) (1 + 1.5 ε + O(ε^2)), ε = h kT/A."""
-    c = discrete_joint_cos(A_over_kT, h)
-    return -float(h) / math.log(c)
-
-
-@functools.lru_cache(maxsize=256)         # a scene asks for it at every diagnostics row
-def matched_bending_stiffness(lp: float, h: float, kT: float) -> float:
-    """The grid's bending stiffness A_h that gives the discrete chain (stiff ensemble, edge h) the
-    continuum worm-like chain's tangent correlation e^{-s/Lp} at every s = k h: the root of
-    discrete_joint_cos(A_h/kT, h) = e^{-h/Lp} (the joints are independent, so C_k = <cos phi>^k).
-
-    The discrete chain's own decay length is (A/kT)(1 + 1.5 h kT/A + ...), so A_h < A:
-    A_h/A = 0.626, 0.751, 0.864, 0.929 at h = Lp/3, Lp/5, Lp/10, Lp/20, and -> 1 as h -> 0.
-    This is the renormalisation of discrete worm-like-chain Brownian dynamics (the bending
-    constant chosen to give the chain the persistence length, as in Vologodskii's and
-    Klenin–Langowski's models). Bisection in log A_h to 1e-13 relative."""
-    lp, h, kT = float(lp), float(h), float(kT)
-    if not (lp > 0 and h > 0 and kT > 0) or not math.isfinite(lp / h):
-        raise ValueError(f"matched_bending_stiffness: expected Lp > 0, h > 0, kT > 0, got {lp}, {h}, {kT}")
-    target = math.exp(-h / lp)
-    lo, hi = math.log(1e-8 * lp), math.log(lp)          # <cos phi>(A_h = Lp kT) > target: the root is below
-    if discrete_joint_cos(math.exp(lo), h) > target:
-        raise ValueError(f"matched_bending_stiffness: no grid stiffness gives <cos phi> = e^(-h/Lp) at "
-                         f"h/Lp = {h / lp:.3g}")
-    while hi - lo > 1e-13:
-        mid = 0.5 * (lo + hi)
-        if discrete_joint_cos(math.exp(mid), h) > target:
-            hi = mid
-        else:
-            lo = mid
-    return kT * math.exp(0.5 * (lo + hi))
+# (one joint's <cos phi>, <E>, the matched stiffness: `taichirod.chain`, re-exported here)
 
 
 def discrete_R2(n_edges: int, h: float, c: float) -> float:

@@ -29,6 +29,7 @@ metres for the outputs.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from dataclasses import dataclass
@@ -209,7 +210,6 @@ def convert(raw: dict) -> Units | None:
              "radius", "hydrodynamic_radius", "viscosity", "temperature", "supercoiling", "t_end", "output_interval"}
     for k in phys:
         if k not in known:
-            import difflib
             close = difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.6)
             raise SceneError("physical." + k, "unknown key" + (f" (did you mean {close[0]!r}?)" if close else ""))
     for k, v in phys.items():

@@ -1,0 +1,28 @@
+"""`taichirod check SCENE`: validate a scene and print it fully resolved."""
+
+from __future__ import annotations
+
+from ..integrators.step_size import implicit_dt_max
+from ..runner import output_frames, preflight
+from ..simulation import adaptive, resolve_dt
+from .args import load, scene_args
+
+
+def cmd_check(args) -> int:
+    scene = load(args)
+    preflight(scene)
+    dt = resolve_dt(scene)
+    print(scene.to_toml(), end="")
+    if adaptive(scene):
+        step = (f"integrator = implicit, dt adaptive from rtol = {scene.run.rtol:g} "
+                f"(first {dt:.3g}, at most {implicit_dt_max(scene):.3g})")
+    else:
+        step = f"integrator = {scene.run.integrator}, dt = {dt:.6g}, steps = {round(scene.run.t_end / dt)}"
+    print(f"# resolved: h = {scene.h:.6g}, {step}, frames = {output_frames(scene) + 1}")
+    return 0
+
+
+def register(subparsers) -> None:
+    c = subparsers.add_parser("check", help="validate a scene and print it fully resolved")
+    scene_args(c)
+    c.set_defaults(func=cmd_check)

@@ -1,0 +1,253 @@
+"""Validation: a raw (parsed TOML) dict → a frozen `Scene`, every problem reported at once.
+
+First every key on its own (`coerce`: unknown keys with the nearest valid one suggested, wrong
+types, values out of range), then, if those are fine, the rules between keys (`_resolve`,
+`_check_ends`, `_check_thermal`). Each error names the dotted key, what was expected and the
+value given.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+from typing import Any
+
+from ..errors import SceneError
+from ..integrators.step_size import stability_limit
+from ..units import convert
+from .model import Scene, Section
+from .schema import AUTO, IMPLICIT_MIN_CLOSED_NODES, SCHEMA, Key, _type_name
+
+
+def _coerce(path: str, spec: Key, value: Any) -> Any:
+    kind = spec.kind
+    if kind == "quantity":           # checked with its unit by `units.convert`
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        return value
+    if kind == "vec3":
+        if (not isinstance(value, (list, tuple)) or len(value) != 3
+                or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in value)):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        return tuple(float(c) for c in value)
+    if kind == "float_or_auto" and isinstance(value, str):
+        if value != AUTO:
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+        return value
+    if kind in ("float", "float_or_auto"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {_short(value)}")
+        try:
+            value = float(value)
+        except OverflowError:          # an integer beyond the float range (10**400)
+            raise SceneError(path, f"expected a finite number, got {_short(value)}") from None
+        if not math.isfinite(value):
+            raise SceneError(path, f"expected a finite number, got {value!r}")
+    elif kind == "int":             # integers only: 64.0 is refused like 64.5 (say 64)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
+    if spec.choices and value not in spec.choices:
+        raise SceneError(path, f"expected one of {', '.join(repr(c) for c in spec.choices)}, got {value!r}")
+    if spec.check is not None and not spec.check(value):
+        raise SceneError(path, f"expected {spec.expect}, got {_short(value)}")
+    return value
+
+
+def _short(value) -> str:
+    """repr(value), a huge integer abbreviated (10**400 has 401 digits)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 30:
+        digits = len(str(abs(value)))
+        return f"{'-' if value < 0 else ''}an integer of {digits} digits (about {'-' if value < 0 else ''}1e{digits - 1})"
+    return repr(value)
+
+
+def _suggest(name: str, options) -> str:
+    close = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def scene_from_dict(raw: dict, name: str = "scene", source: str = "") -> Scene:
+    """Validate a raw (parsed TOML) dict into a frozen Scene. Every problem is
+    reported (`SceneError.errors`): first all keys on their own (unknown keys,
+    wrong types, values out of range), then, if those are fine, the rules
+    between keys."""
+    if not isinstance(raw, dict):
+        raise SceneError("", "expected a TOML table at the top level")
+    raw = copy.deepcopy(raw)
+    units = convert(raw)                   # a [physical] section sets the nondimensional keys
+    problems: list[SceneError] = []
+    sections = [s for s in SCHEMA if s]
+    for k in raw:
+        if k not in SCHEMA[""] and k not in SCHEMA:
+            problems.append(SceneError(k, "unknown key" + _suggest(k, sections + list(SCHEMA[""]))))
+    resolved: dict[str, dict] = {}
+    for sec in SCHEMA:
+        if sec == "":
+            table = {k: v for k, v in raw.items() if k in SCHEMA[""]}
+        else:
+            table = raw.get(sec, {})
+            if not isinstance(table, dict):
+                problems.append(SceneError(sec, f"expected a table [{sec}], got {table!r}"))
+                table = {}
+        out = {}
+        for k in table:
+            if k not in SCHEMA[sec]:
+                p = f"{sec}.{k}" if sec else k
+                problems.append(SceneError(p, "unknown key" + _suggest(k, SCHEMA[sec])))
+        for k, spec in SCHEMA[sec].items():
+            p = f"{sec}.{k}" if sec else k
+            out[k] = spec.default
+            if k in table:
+                try:
+                    out[k] = _coerce(p, spec, table[k])
+                except SceneError as exc:
+                    problems.append(exc)
+        resolved[sec] = out
+    if problems:
+        raise SceneError.combine(problems)
+    scene = _resolve(resolved, raw, name, source, problems, units)
+    if problems:
+        raise SceneError.combine(problems)
+    return scene
+
+
+def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, units=None) -> Scene | None:
+    """Topology-dependent defaults and the rules between keys (each broken rule
+    is appended to `problems`)."""
+    def bad(key, message):
+        problems.append(SceneError(key, message))
+
+    scene_name = resolved[""]["name"] or name
+    rod = resolved["rod"]
+    closed = rod["topology"] == "closed"
+    if rod["shape"] is None:
+        rod["shape"] = "circle" if closed else "line"
+    if closed and rod["shape"] != "circle":
+        bad("rod.shape", f"expected 'circle' for a closed rod, got {rod['shape']!r}")
+    if not closed and rod["shape"] == "circle":
+        bad("rod.shape", "expected 'line' or 'arc' for an open rod, got 'circle'")
+    rod_tbl = raw.get("rod", {})
+    if closed and "arc_angle" in rod_tbl:
+        bad("rod.arc_angle", "only applies to an open rod with shape 'arc'")
+    if not closed and rod["arc_angle"] is None:
+        rod["arc_angle"] = 1.0
+    if rod["perturbation_center"] > rod["length"]:
+        bad("rod.perturbation_center",
+            f"expected an arclength in [0, rod.length = {rod['length']}], got {rod['perturbation_center']}")
+    tw = resolved["twist"]
+    if tw["total"] is None and closed:
+        tw["total"] = 0.0
+
+    run = resolved["run"]
+    if run["output_interval"] > run["t_end"]:
+        bad("run.output_interval", f"expected a value <= run.t_end = {run['t_end']}, got {run['output_interval']}")
+    scene = Scene(
+        name=scene_name,
+        **{sec: Section(tuple(resolved[sec].items())) for sec in SCHEMA if sec},
+        source=source,
+        units=units,
+    )
+    if not (scene.h > 0 and math.isfinite(scene.h)):      # e.g. rod.length = 5e-324: L/N underflows to 0
+        bad("rod.length", f"expected a length whose edge length L/N is a positive number, got {rod['length']!r} "
+                          f"(edge length {scene.h!r} with {rod['nodes']} nodes)")
+        return scene
+    _check_ends(scene, resolved, bad)
+    _check_thermal(scene, bad)
+    if scene.overdamped and run["integrator"] == "rk4":
+        bad("run.integrator", "expected \"implicit\" for model.dynamics = \"overdamped\" (explicit overdamped "
+                              "bending needs dt ∝ h⁴)")
+    if scene.contact.radius != AUTO and not (1e-6 * rod["length"] <= scene.contact.radius <= 0.25 * rod["length"]):
+        bad("contact.radius", f"expected a radius between 1e-6·L and L/4 (L = rod.length = "
+                              f"{rod['length']:g}), got {scene.contact.radius!r}")
+    elif scene.contact.enabled and not math.isfinite(scene.contact.exclusion * 2.0 * scene.contact_radius / scene.h):
+        bad("contact.exclusion", f"expected a number >= 0.5 whose exclusion arclength (exclusion·2a) is at most "
+                                 f"the rod's length, got {scene.contact.exclusion!r}")
+    elif scene.contact.enabled:
+        excl = scene.contact_exclusion_nodes
+        room = scene.rod.nodes // 2 if closed else scene.rod.nodes - 1
+        if excl >= room - 1:
+            bad("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
+                             f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
+    if run["integrator"] == "implicit" and closed and rod["nodes"] < IMPLICIT_MIN_CLOSED_NODES:
+        bad("rod.nodes", f"expected at least {IMPLICIT_MIN_CLOSED_NODES} nodes for a closed rod with "
+                         f"run.integrator = \"implicit\" (or use \"rk4\"), got {rod['nodes']}")
+    if run["dt"] != AUTO and not run["allow_unstable_dt"] and not problems:
+        limit = stability_limit(scene)
+        if run["dt"] > limit:
+            what = (f"h = {scene.h:.3g}, Γ = {scene.material.gamma:g}" if run["integrator"] == "rk4"
+                    else f"explicit contact, radius {scene.contact_radius:.3g}")
+            bad("run.dt", f"expected a step at most the stability limit {limit:.3g} ({what}), got {run['dt']}; "
+                          f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
+    return scene
+
+
+def _check_ends(scene: Scene, resolved: dict, bad) -> None:
+    """The rules of [ends]: open rods (either integrator), no growth, and
+    each key on the kind of end it applies to."""
+    if not scene.has_ends:
+        return
+    ends = resolved["ends"]
+    first = next(k for k, v in ends.items() if v != SCHEMA["ends"][k].default)
+    if scene.closed:
+        bad(f"ends.{first}", "only applies to an open rod (rod.topology = \"open\")")
+        return
+    if scene.growth.rate != 0.0:
+        bad(f"ends.{first}", "expected growth.rate = 0 with held, loaded or turned ends")
+    for w in ("start", "end"):
+        kind = ends[w]
+        if kind != "free" and any(c != 0.0 for c in ends[f"{w}_force"]):
+            bad(f"ends.{w}_force", f"only applies to a free end (ends.{w} = \"free\"), got ends.{w} = \"{kind}\"; "
+                                   "a held end's force is its reaction (the end_force_* diagnostics)")
+        turning = ends[f"{w}_turns"] != 0.0 or ends[f"{w}_turn_rate"] != 0.0
+        if (kind == "clamped" or turning) and ends[f"{w}_moment"] != 0.0:
+            bad(f"ends.{w}_moment", f"only applies to an end free to turn; a clamped or turned end's rotation "
+                                    f"is set by ends.{w}_turns or ends.{w}_turn_rate (its moment is reported)")
+        if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_rate"] != 0.0:
+            bad(f"ends.{w}_turn_rate", f"expected either ends.{w}_turns (with ends.{w}_turn_time) or "
+                                       f"ends.{w}_turn_rate, not both")
+        if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_time"] is None:
+            bad(f"ends.{w}_turn_time", f"expected a time > 0 over which the {ends[f'{w}_turns']:g} turns of "
+                                       f"ends.{w}_turns are made")
+    if (scene.held_nodes("start") and scene.held_nodes("end") and scene.rod.shape == "line"
+            and (scene.rod.perturbation == 0.0 or scene.rod.perturbation_shape == "none")):
+        bad("rod.perturbation", "expected > 0 with both ends held: a straight inextensible rod held taut at both "
+                                "ends has no slack and an undetermined tension")
+    held = scene.held_nodes("start") + scene.held_nodes("end")
+    if scene.rod.nodes - held < 2:
+        bad("rod.nodes", f"expected at least {held + 2} nodes with ends.start = \"{ends['start']}\" and "
+                         f"ends.end = \"{ends['end']}\", got {scene.rod.nodes}")
+
+
+def _check_thermal(scene: Scene, bad) -> None:
+    """The rules of [thermal]: the implicit integrator's thermal scheme with a
+    fixed step; no growth; no clamped ends; isotropic drag for the overdamped
+    model (its anisotropic mobility depends on the tangent and would need a
+    divergence drift that is not implemented)."""
+    if scene.thermal.kT == 0.0:
+        if scene.thermal.match_persistence:
+            bad("thermal.match_persistence", "expected thermal.kT > 0 (the renormalised stiffness gives the "
+                                             "persistence length A/kT)")
+        return
+    if scene.run.integrator != "implicit":
+        bad("thermal.kT", "expected run.integrator = \"implicit\" for a thermal run (the RK4 path is the paper's "
+                          "noiseless reference)")
+    if scene.run.dt == AUTO:
+        bad("run.dt", "expected a fixed step for a thermal run (thermal.kT > 0): an error-controlled step would "
+                      "reject noise and bias the sampling; e.g. run.dt = 0.001")
+    if scene.growth.rate != 0.0:
+        bad("thermal.kT", "expected growth.rate = 0 for a thermal run")
+    for w in ("start", "end"):
+        if getattr(scene.ends, w) == "clamped":
+            bad(f"ends.{w}", "expected 'free' or 'pinned' for a thermal run (clamped ends are not yet supported "
+                             "with noise)")
+    if scene.overdamped and scene.drag.tangential_ratio != 1.0:
+        bad("drag.tangential_ratio", "expected 1 for an overdamped thermal run (the tangent-dependent mobility "
+                                     "needs a divergence drift that is not implemented; the inertial model "
+                                     "supports anisotropic noise)")
