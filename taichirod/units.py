@@ -196,8 +196,8 @@ DERIVED = {
 }
 
 
-def convert(raw: dict) -> Units | None:
-    """Apply a raw scene's [physical] section (if any) to its other sections."""
+def _physical_table(raw: dict) -> dict | None:
+    """The [physical] section's set keys, each known and a quantity (None: no or an empty section)."""
     phys = raw.get("physical")
     if phys is None:
         return None
@@ -219,6 +219,82 @@ def convert(raw: dict) -> Units | None:
     if model.get("dynamics", "inertial") != "overdamped":
         raise SceneError("physical", "physical units need model.dynamics = \"overdamped\" (the inertial model is "
                                      "the paper's nondimensional one)")
+    return phys
+
+
+def _model_length(given) -> float:
+    """rod.length, the contour length in the length unit ℓ (2π when unset or of a wrong type: the schema
+    check names rod.length)."""
+    if isinstance(given, bool) or not isinstance(given, (int, float)):
+        return 2.0 * math.pi               # a wrong type: the schema check names rod.length
+    else:
+        try:
+            length_nd = float(given)
+        except OverflowError:
+            length_nd = math.inf
+        if not (math.isfinite(length_nd) and 0.0 < length_nd <= 1e9):
+            raise SceneError("rod.length", f"expected a number in (0, 1e9] (with [physical]: the contour length "
+                                           f"in the length unit ℓ = physical.contour_length / rod.length), "
+                                           f"got {given!r}")
+    return length_nd
+
+
+def _supercoiling(phys: dict, rod: dict, bp) -> dict:
+    """twist.total of a closed DNA circle from its supercoiling density σ (ΔLk = σ·bp/10.5)."""
+    derived = {}
+    p = "physical."
+    if "supercoiling" in phys:
+        sigma = phys["supercoiling"]
+        if (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
+                or not (isinstance(sigma, int) or math.isfinite(sigma)) or not abs(sigma) <= 1e6):
+            raise SceneError(p + "supercoiling", f"expected a number (the supercoiling density σ, |σ| <= 1e6), "
+                                                 f"got {sigma!r}")
+        if rod.get("topology", "closed") != "closed":
+            raise SceneError(p + "supercoiling", "only applies to a closed rod (a DNA circle)")
+        derived["twist.total"] = float(sigma) * bp / BP_PER_TURN
+    return derived
+
+
+def _durations(phys: dict, tau: float) -> dict:
+    """run.t_end and run.output_interval in time units τ from durations with a unit."""
+    derived = {}
+    p = "physical."
+    for key in ("t_end", "output_interval"):
+        if key in phys:
+            x, unit = _split(p + key, phys[key])
+            if unit not in TIME or not x > 0:
+                raise SceneError(p + key, f"expected a positive duration with a unit ({', '.join(TIME)}), "
+                                          f"got {phys[key]!r}")
+            seconds = _float(p + key, _product(x, TIME[unit]), phys[key], "a duration")
+            derived[f"run.{key}"] = _derived(p + key, f"run.{key} in time units τ", lambda: seconds / tau, phys[key])
+    return derived
+
+
+def _apply(raw: dict, derived: dict) -> None:
+    """Set the derived nondimensional keys; a key also given must agree with its derived value."""
+    for dotted, value in derived.items():
+        sec, k = dotted.split(".")
+        table = raw.setdefault(sec, {})
+        if not isinstance(table, dict):
+            continue                       # the schema check reports the non-table
+        if k in table and table[k] != value:
+            given = table[k]
+            try:
+                same = isinstance(given, (int, float)) and not isinstance(given, bool) and math.isclose(
+                    float(given), value, rel_tol=1e-12, abs_tol=0.0)
+            except OverflowError:          # an integer beyond the float range
+                same = False
+            if not same:
+                raise SceneError(dotted, f"set by {DERIVED[dotted]} to {value:.6g}; remove it or make it agree, "
+                                         f"got {given!r}")
+        table[k] = value
+
+
+def convert(raw: dict) -> Units | None:
+    """Apply a raw scene's [physical] section (if any) to its other sections."""
+    phys = _physical_table(raw)
+    if phys is None:
+        return None
     p = "physical."
     if "contour_length" not in phys:
         raise SceneError(p + "contour_length", "missing: the filament's contour length (nm, µm or bp)")
@@ -245,17 +321,7 @@ def convert(raw: dict) -> Units | None:
         raise SceneError(p + "contour_length", "expected a filament much longer than its radius")
     rod = raw.setdefault("rod", {}) if isinstance(raw.get("rod", {}), dict) else {}
     given = rod.get("length", 2.0 * math.pi)
-    if isinstance(given, bool) or not isinstance(given, (int, float)):
-        length_nd = 2.0 * math.pi          # a wrong type: the schema check names rod.length
-    else:
-        try:
-            length_nd = float(given)
-        except OverflowError:
-            length_nd = math.inf
-        if not (math.isfinite(length_nd) and 0.0 < length_nd <= 1e9):
-            raise SceneError("rod.length", f"expected a number in (0, 1e9] (with [physical]: the contour length "
-                                           f"in the length unit ℓ = physical.contour_length / rod.length), "
-                                           f"got {given!r}")
+    length_nd = _model_length(given)
     ell_key = "rod.length" if "length" in rod else p + "contour_length"
     ell = _derived(ell_key, "length unit ℓ = contour length / rod.length", lambda: L / length_nd, given)
     a_key = p + ("hydrodynamic_radius" if "hydrodynamic_radius" in phys else "radius")
@@ -291,37 +357,7 @@ def convert(raw: dict) -> Units | None:
                                     lambda: zeta_rot / (zeta_perp * ell ** 2), phys.get(a_key[len(p):])),
         "contact.radius": _derived(p + "radius", "contact radius a/ℓ", lambda: a_contact / ell, phys["radius"]),
     }
-    if "supercoiling" in phys:
-        sigma = phys["supercoiling"]
-        if (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
-                or not (isinstance(sigma, int) or math.isfinite(sigma)) or not abs(sigma) <= 1e6):
-            raise SceneError(p + "supercoiling", f"expected a number (the supercoiling density σ, |σ| <= 1e6), "
-                                                 f"got {sigma!r}")
-        if rod.get("topology", "closed") != "closed":
-            raise SceneError(p + "supercoiling", "only applies to a closed rod (a DNA circle)")
-        derived["twist.total"] = float(sigma) * bp / BP_PER_TURN
-    for key in ("t_end", "output_interval"):
-        if key in phys:
-            x, unit = _split(p + key, phys[key])
-            if unit not in TIME or not x > 0:
-                raise SceneError(p + key, f"expected a positive duration with a unit ({', '.join(TIME)}), "
-                                          f"got {phys[key]!r}")
-            seconds = _float(p + key, _product(x, TIME[unit]), phys[key], "a duration")
-            derived[f"run.{key}"] = _derived(p + key, f"run.{key} in time units τ", lambda: seconds / tau, phys[key])
-    for dotted, value in derived.items():
-        sec, k = dotted.split(".")
-        table = raw.setdefault(sec, {})
-        if not isinstance(table, dict):
-            continue                       # the schema check reports the non-table
-        if k in table and table[k] != value:
-            given = table[k]
-            try:
-                same = isinstance(given, (int, float)) and not isinstance(given, bool) and math.isclose(
-                    float(given), value, rel_tol=1e-12, abs_tol=0.0)
-            except OverflowError:          # an integer beyond the float range
-                same = False
-            if not same:
-                raise SceneError(dotted, f"set by {DERIVED[dotted]} to {value:.6g}; remove it or make it agree, "
-                                         f"got {given!r}")
-        table[k] = value
+    derived.update(_supercoiling(phys, rod, bp))
+    derived.update(_durations(phys, tau))
+    _apply(raw, derived)
     return units
