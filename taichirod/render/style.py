@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..results import FIELDS, Frame
+from ..scene.model import AUTO_CONTACT_RADIUS_EDGES
 from ..units import convert
 
 # the colour bar's unit: in model units (the scene's length unit, C = 1 and its time unit), and the
@@ -53,10 +54,10 @@ def contact_radius(scene: dict, first: Frame | None = None) -> float | None:
     length, nodes = rod.get("length"), rod.get("nodes")
     if positive_number(length) and isinstance(nodes, int) and nodes >= 2:
         n_edges = nodes if rod.get("topology") == "closed" else nodes - 1
-        return 2.5 * float(length) / n_edges
+        return AUTO_CONTACT_RADIUS_EDGES * float(length) / n_edges
     if first is not None:
         s = first.arclength()
-        return 2.5 * float(s[-1]) / (len(s) - 1)
+        return AUTO_CONTACT_RADIUS_EDGES * float(s[-1]) / (len(s) - 1)
     return None
 
 
