@@ -394,3 +394,30 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Pa
 
 def make_sweep_plots(out, columns=None, dpi: int = 120) -> list[Path]:
     return [plot_sweep(out, c, dpi=dpi) for c in (columns or SWEEP_DEFAULT_COLUMNS)]
+
+
+def plot_spectrum(result, path) -> Path:
+    """`taichirod modes`: Re λ against Im λ of a `modes.ModeResult` (symlog
+    axes: the spectrum spans decades), the reported modes marked, the
+    leading one labelled; written atomically to `path` (PNG)."""
+    lam = result.spectrum
+    rep = np.array([m.eigenvalue for m in result.modes if not m.neutral])
+    fig = _figure(6.0, 4.5)
+    ax = fig.add_subplot()
+    ax.scatter(lam.real, lam.imag, s=6, c="0.6", label="spectrum")
+    ax.scatter(rep.real, rep.imag, s=22, c="tab:blue", label=f"{len(rep)} leading")
+    if len(result.neutral_eigenvalues):
+        ax.scatter([0.0] * len(result.neutral_eigenvalues), [0.0] * len(result.neutral_eigenvalues), s=40,
+                   marker="x", c="k", label=f"{len(result.neutral_eigenvalues)} neutral")
+    lead = result.leading
+    ax.annotate(f"{lead.description}\nλ = {lead.growth_rate:.4g}{lead.frequency:+.4g}i",
+                (lead.growth_rate, lead.frequency), textcoords="offset points", xytext=(8, 8), fontsize=8)
+    ax.axvline(0.0, c="k", lw=0.6)
+    ax.set_xscale("symlog", linthresh=max(1e-3, abs(lead.growth_rate) * 0.1))
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_xlabel("growth rate Re λ")
+    ax.set_ylabel("frequency Im λ")
+    ax.set_title(f"{result.scene.name}: {result.model}, N = {len(result.state['x'])}")
+    ax.legend(fontsize=8, loc="lower left")
+    return _save(fig, path, 120)
+

@@ -29,16 +29,17 @@ LAYERS = {
     # 2 model
     "initial": 2, "elastic": 2, "tridiagonal": 2, "banded": 2, "contact": 2, "thermal": 2, "writhe": 2,
     "diagnostics": 2, "shapes": 2,
-    # 3 integrators
-    "integrators": 3,
+    # 3 integrators (their step-size policy is arithmetic on scene values, layer 1: validation
+    # asks it whether a hand-set run.dt is stable)
+    "integrators": 3, "integrators.step_size": 1,
     # 4 simulation
     "simulation": 4,
     # 5 engine: the run loop, health checks, output, checkpoints, folder locks
     "runner": 5, "health": 5, "output": 5, "checkpoint": 5, "locks": 5,
     # 6 sweep
     "sweep": 6,
-    # 7 analysis: reading output folders, statistics
-    "results": 7, "stats": 7,
+    # 7 analysis: reading output folders, statistics, the linearised rod's spectrum
+    "results": 7, "stats": 7, "modes": 7,
     # 8 viz
     "plots": 8, "render": 8,
     # 9 cli, and the public names
@@ -67,15 +68,7 @@ ENGINE_LOCAL_IMPORTS = {
 }
 
 # Imports against the map, each with its reason; (importing module, imported module)
-UPWARD_ALLOWED = {
-    # scene validation refuses a hand-set run.dt above `stability_limit`, which the map puts in
-    # integrators.step_size (layer 3): either the step-size policy moves to layer 1 or the rule
-    # leaves validation; until the merge decides, this one edge goes up
-    ("scene.validate", "integrators.step_size"),
-    # TEMPORARY re-export of the step-size policy from taichirod.scene for the engine's simulation.py
-    # on this branch and tests/test_cli.py, tests/test_sweep.py, benchmarks/bench_dna.py
-    ("scene", "integrators.step_size"),
-}
+UPWARD_ALLOWED: set = set()
 
 
 def _modules() -> dict[str, Path]:

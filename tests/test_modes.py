@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 import taichirod as tr
+from taichirod import cli
 from taichirod import modes as M
+from taichirod.plots import plot_spectrum
 from taichirod.writhe import writhe
 
 SQRT3 = math.sqrt(3.0)
@@ -282,7 +284,25 @@ def test_write_modes_files_hold_the_modes(tmp_path):
         L = sc_len = 2 * math.pi
         assert np.allclose(mesh.points, res.state["x"] + 0.05 * sc_len * dx / np.abs(dx).max(), atol=1e-9 * L)
     assert rows[len(res.neutral)]["growth_rate"] and float(rows[len(res.neutral)]["growth_rate"]) > 0
-    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    png = plot_spectrum(res, tmp_path / "spectrum.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_modes_command_prints_the_spectrum_writes_it_and_finds_the_threshold(tmp_path, capsys):
+    # `taichirod modes`: the Zajac ring at Tw = 2 is unstable (leading growth rate > 0, the
+    # printed table), --out writes the files, --threshold finds √3/Γ plus its O(h²) discretisation
+    # error: Tw_c(N) ≈ √3 (1 + c/N²), c ≈ 31.5 from N = 48 (Tw_c = 1.75570, the Richardson test above)
+    out = tmp_path / "modes"
+    assert cli.main(["modes", "scenes/zajac_unstable.toml", "--set", "rod.nodes=32", "--count", "3",
+                     "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    lead = [ln for ln in text.splitlines() if ln.startswith("leading:")]
+    assert lead and float(lead[0].split()[1]) > 0 and "unstable" in lead[0]
+    assert (out / "modes.csv").exists() and (out / "spectrum.png").exists() and list(out.glob("mode_*.vtu"))
+    assert cli.main(["modes", "scenes/zajac_unstable.toml", "--set", "rod.nodes=32",
+                     "--threshold", "twist.total=1.6:1.9"]) == 0
+    value = float(capsys.readouterr().out.split("=")[1].split()[0])
+    assert abs(value - math.sqrt(3) * (1 + 31.5 / 32**2)) < 2e-3, value
 
 
 def test_threshold_spec_is_parsed_and_bad_specs_name_the_option():

@@ -1,4 +1,4 @@
-"""Command line: `taichirod run|check|plot|render|sweep ...` (also `python -m taichirod`).
+"""Command line: `taichirod run|check|plot|render|sweep|modes ...` (also `python -m taichirod`).
 
 Exit codes: 0 success, 2 user error (bad scene, bad arguments, an output
 folder that would be overwritten: one line on stderr, no traceback), 3 the
@@ -6,7 +6,7 @@ run blew up (the last good frame and a checkpoint of its state are kept),
 130/143 interrupted by SIGINT/SIGTERM (a checkpoint was written; continue
 with `taichirod run --resume OUT`).
 
-One module per command (`run`, `check`, `plot`, `render`, `sweep`), each with its `cmd_*(args)
+One module per command (`run`, `check`, `plot`, `render`, `sweep`, `modes`), each with its `cmd_*(args)
 -> int` and `register(subparsers)`; `args` holds the argument types and helpers they share. This
 module builds the parser and maps exceptions to one-line messages and exit codes.
 """
@@ -20,13 +20,13 @@ from ..errors import BlowUpError, SceneError, UserError
 from ..messages import one_line
 from ..runner import RunInterrupted
 from ..version import __version__
-from . import check, plot, render, run, sweep
+from . import check, modes, plot, render, run, sweep
 
 # the commands, in the order `taichirod --help` lists them; each module's `register(subparsers)`
 # adds its subcommand with `func(args) -> int`. The last three only read an output folder (plot,
 # render) or drive runs (sweep, which imports Dask only when it runs).
-COMMANDS = (run, check, plot, render, sweep)
-EXTRA_COMMANDS = ("cli.plot", "cli.render", "cli.sweep")   # beyond run and check (docs/gen_reference.py)
+COMMANDS = (run, check, plot, render, sweep, modes)
+EXTRA_COMMANDS = ("cli.plot", "cli.render", "cli.sweep", "cli.modes")   # beyond run and check (docs/gen_reference.py)
 
 
 class _Parser(argparse.ArgumentParser):

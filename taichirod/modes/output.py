@@ -1,5 +1,5 @@
 """What `taichirod modes` writes and prints: modes.csv, each mode as a VTU,
-the spectrum plot, the text report."""
+the text report."""
 
 from __future__ import annotations
 
@@ -12,9 +12,8 @@ import numpy as np
 from .. import diagnostics
 from ..errors import UserError
 from ..output import snapshot_mesh
-from ..scene import Scene
 from .linearise import _edges
-from .spectrum import Mode, ModeResult, modes, threshold
+from .spectrum import Mode, ModeResult
 
 
 CSV_COLUMNS = ("index", "growth_rate", "frequency", "neutral", "kind", "wavenumber", "nodes", "description", "file")
@@ -43,9 +42,8 @@ def mode_snapshot(result: ModeResult, mode: Mode, amplitude: float = 0.05) -> di
 def write_modes(result: ModeResult, out_dir, amplitude: float = 0.05) -> dict:
     """Write modes.csv (one row per mode), mode_KK.vtu (the base state plus
     amplitude·L × each mode, with the mode's displacement and twist as point
-    data) and spectrum.png (the non-neutral spectrum in the complex plane, the
-    reported modes marked). Returns {"csv", "vtu": [...], "png"} paths."""
-
+    data; `plots.plot_spectrum` draws the spectrum). Returns {"csv", "vtu": [...]}
+    paths."""
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -67,40 +65,7 @@ def write_modes(result: ModeResult, out_dir, amplitude: float = 0.05) -> dict:
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
         w.writerows(rows)
-    png = out / "spectrum.png"
-    plot_spectrum(result, png)
-    return {"csv": csv_path, "vtu": vtus, "png": png}
-
-
-def plot_spectrum(result: ModeResult, path) -> None:
-    """Re λ against Im λ (symlog axes: the spectrum spans decades), the reported modes
-    marked, the leading one labelled."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    lam = result.spectrum
-    rep = np.array([m.eigenvalue for m in result.modes if not m.neutral])
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.scatter(lam.real, lam.imag, s=6, c="0.6", label="spectrum")
-    ax.scatter(rep.real, rep.imag, s=22, c="tab:blue", label=f"{len(rep)} leading")
-    if len(result.neutral_eigenvalues):
-        ax.scatter([0.0] * len(result.neutral_eigenvalues), [0.0] * len(result.neutral_eigenvalues), s=40,
-                   marker="x", c="k", label=f"{len(result.neutral_eigenvalues)} neutral")
-    lead = result.leading
-    ax.annotate(f"{lead.description}\nλ = {lead.growth_rate:.4g}{lead.frequency:+.4g}i",
-                (lead.growth_rate, lead.frequency), textcoords="offset points", xytext=(8, 8), fontsize=8)
-    ax.axvline(0.0, c="k", lw=0.6)
-    ax.set_xscale("symlog", linthresh=max(1e-3, abs(lead.growth_rate) * 0.1))
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_xlabel("growth rate Re λ")
-    ax.set_ylabel("frequency Im λ")
-    ax.set_title(f"{result.scene.name}: {result.model}, N = {len(result.state['x'])}")
-    ax.legend(fontsize=8, loc="lower left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return {"csv": csv_path, "vtu": vtus}
 
 
 def parse_threshold(text: str) -> tuple[str, float, float]:
@@ -127,22 +92,3 @@ def report(result: ModeResult) -> str:
     lines.append(f"leading: {lead.growth_rate:.8g} ({'unstable' if lead.growth_rate > 0 else 'stable'}; "
                  f"{lead.description})")
     return "\n".join(lines)
-
-
-def command(scene: Scene, at: float | None = None, count: int = 8, out=None, threshold_spec: str | None = None,
-            relax_first: bool = False, echo=print) -> int:
-    """`taichirod modes SCENE [--set k=v] [--at T] [--count K] [--out DIR]
-    [--threshold KEY=A:B] [--relax]`: print the spectrum (and write it under
-    `out`), or with a threshold spec print the value where the leading
-    growth rate crosses zero. Returns the exit code (0)."""
-    if threshold_spec:
-        key, lo, hi = parse_threshold(threshold_spec)
-        th = threshold(scene, key, lo, hi)
-        echo(f"threshold {key} = {th.value:.8g} (leading growth rate crosses 0; {len(th.samples)} spectra)")
-        return 0
-    res = modes(scene, count=count, at=at, relax=relax_first)
-    echo(report(res))
-    if out is not None:
-        paths = write_modes(res, out)
-        echo(f"wrote {paths['csv']}, {len(paths['vtu'])} VTU files, {paths['png']}")
-    return 0
