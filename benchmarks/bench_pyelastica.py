@@ -233,23 +233,23 @@ def evaluation_times(ea, arch, slenderness, cfl, n=1600, reps=200):
     projects the stage velocity), against PyElastica's internal forces and
     torques, and its whole PositionVerlet step (one force evaluation plus the
     kinematic updates and damping). Best of 3, microseconds."""
-    from taichirod.integrators import stage as STG
+    from taichirod.integrators import probe
     from taichirod.runtime import lean_compile
 
     tri = TaichiRod(n, arch)
     sim = tri.sim
     args = (sim.x, sim.v, sim.omega, sim.spin, sim.wv, sim.ws, sim.par, sim.cells)
     with lean_compile():
-        STG.evaluate_repeat(*args, 2, sim.closed, sim.contact, True)
-    STG.evaluate_repeat(*args, 2, sim.closed, sim.contact, False)
+        probe.evaluate_repeat(*args, 2, sim.closed, sim.contact, True)
+    probe.evaluate_repeat(*args, 2, sim.closed, sim.contact, False)
     x, om = tri.initial_state()
     pe = ElasticaRod(ea, x, om, slenderness, cfl)
     block = list(pe.sim.final_systems())[0]
     block.compute_internal_forces_and_torques(np.float64(0.0))
     pe.step(2)
     out = {}
-    for name, fn in (("implicit", lambda: STG.evaluate_repeat(*args, reps, sim.closed, sim.contact, True)),
-                     ("rk4", lambda: STG.evaluate_repeat(*args, reps, sim.closed, sim.contact, False)),
+    for name, fn in (("implicit", lambda: probe.evaluate_repeat(*args, reps, sim.closed, sim.contact, True)),
+                     ("rk4", lambda: probe.evaluate_repeat(*args, reps, sim.closed, sim.contact, False)),
                      ("pe_forces", lambda: [block.compute_internal_forces_and_torques(np.float64(0.0))
                                             for _ in range(reps)]),
                      ("pe_step", lambda: pe.step(reps))):

@@ -22,9 +22,11 @@ count). Cost O(N) per stage.
 node list [M+1, M+1+N), then each node's cell (3 ints) from M+1+N on.
 """
 
+import numpy as np
 import taichi as ti
 
-from . import layout as L
+from . import layout
+from .runtime import init_taichi
 
 HASH_P = (73856093, 19349663, 83492791)
 
@@ -87,13 +89,13 @@ def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), b0, 
     """Counting sort of the stage positions V_XS into hash buckets (serial per rod)."""
     for b in range(b0, b1):
         m = table_size(n)
-        rc = par[b, L.P_CCUT]
+        rc = par[b, layout.P_CCUT]
         base_list = m + 1
         base_cell = m + 1 + n
         for k in range(m + 1):
             cells[b, k] = 0
         for i in range(n):
-            c = cell_of(wv[b, i, L.V_XS], rc)
+            c = cell_of(wv[b, i, layout.V_XS], rc)
             cells[b, base_cell + 3 * i] = c[0]
             cells[b, base_cell + 3 * i + 1] = c[1]
             cells[b, base_cell + 3 * i + 2] = c[2]
@@ -118,15 +120,15 @@ def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), b0, 
 @ti.func
 def pair_term(wv: ti.template(), par: ti.template(), b, i, j, n, closed: ti.template()):
     """(force on i, pair energy, 1) from node j if the pair interacts, else zeros."""
-    rc = par[b, L.P_CCUT]
+    rc = par[b, layout.P_CCUT]
     df = ti.Vector([0.0, 0.0, 0.0])
     de = 0.0
     hit = 0
-    if arc_separation(i, j, n, closed) > ti.cast(par[b, L.P_CEXCL], ti.i32):
-        r = wv[b, i, L.V_XS] - wv[b, j, L.V_XS]
+    if arc_separation(i, j, n, closed) > ti.cast(par[b, layout.P_CEXCL], ti.i32):
+        r = wv[b, i, layout.V_XS] - wv[b, j, layout.V_XS]
         if r.dot(r) < rc * rc:
-            kh2 = par[b, L.P_CSTR] * par[b, L.P_H] * par[b, L.P_H]
-            df, de = pair_force(r, 2.0 * par[b, L.P_CRAD], rc, kh2)
+            kh2 = par[b, layout.P_CSTR] * par[b, layout.P_H] * par[b, layout.P_H]
+            df, de = pair_force(r, 2.0 * par[b, layout.P_CRAD], rc, kh2)
             hit = 1
     return df, de, hit
 
@@ -161,7 +163,7 @@ def hashed_node_contact(wv: ti.template(), par: ti.template(), cells: ti.templat
                 jsum += hit * j
                 if ti.static(track):
                     if hit > 0:
-                        dmin = ti.min(dmin, (wv[b, i, L.V_XS] - wv[b, j, L.V_XS]).norm())
+                        dmin = ti.min(dmin, (wv[b, i, layout.V_XS] - wv[b, j, layout.V_XS]).norm())
     return f, en, count, jsum, dmin
 
 
@@ -191,15 +193,15 @@ def contact_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), cel
     for b, i in ti.ndrange((b0, b1), n):
         f, en, _c, _s, dmin = hashed_node_contact(wv, par, cells, b, i, n, closed, track)
         if ti.static(track):
-            ws[b, i, L.S_UMIN] = dmin
-        wv[b, i, L.V_FC] = f
-        ws[b, i, L.S_DEN] = en
+            ws[b, i, layout.S_UMIN] = dmin
+        wv[b, i, layout.V_FC] = f
+        ws[b, i, layout.S_DEN] = en
     if ti.static(track):
         for b in range(b0, b1):
             dmin = 1e300
             for i in range(n):
-                dmin = ti.min(dmin, ws[b, i, L.S_UMIN])
-            par[b, L.P_UMIN] = dmin / (2.0 * par[b, L.P_CRAD])
+                dmin = ti.min(dmin, ws[b, i, layout.S_UMIN])
+            par[b, layout.P_UMIN] = dmin / (2.0 * par[b, layout.P_CRAD])
 
 
 VEC2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)
@@ -216,7 +218,7 @@ def contact_probe(x: VEC2, wv: VEC3, par: SCA2, cells: INT2, force: VEC2, energy
     B = x.shape[0]
     n = x.shape[1]
     for b, i in ti.ndrange(B, n):
-        wv[b, i, L.V_XS] = x[b, i]
+        wv[b, i, layout.V_XS] = x[b, i]
     if use_hash:
         build_hash(wv, par, cells, 0, B, n)
     for b, i in ti.ndrange(B, n):
@@ -251,20 +253,16 @@ def probe(x, radius: float, strength: float = 1.0, cutoff: float = 1.5, exclusio
           gamma: float = 1.0, closed: bool = True, use_hash: bool = True):
     """Contact forces of one rod at NumPy positions x (N, 3), by the hash or
     by brute force: returns dict(force (N,3), energy (N,), count (N,), jsum (N,))."""
-    import numpy as np
-
-    from .runtime import init_taichi
-
     init_taichi()
     x = np.ascontiguousarray(x, dtype=np.float64)
     n = len(x)
-    par = np.zeros((1, L.NP))
-    par[0, L.P_H] = h
-    par[0, L.P_CRAD] = radius
-    par[0, L.P_CSTR] = strength / (gamma * radius ** 3)
-    par[0, L.P_CEXCL] = exclusion_nodes
-    par[0, L.P_CCUT] = cutoff * 2.0 * radius
-    wv = ti.Vector.ndarray(3, ti.f64, shape=(1, n, L.NV))
+    par = np.zeros((1, layout.NP))
+    par[0, layout.P_H] = h
+    par[0, layout.P_CRAD] = radius
+    par[0, layout.P_CSTR] = strength / (gamma * radius ** 3)
+    par[0, layout.P_CEXCL] = exclusion_nodes
+    par[0, layout.P_CCUT] = cutoff * 2.0 * radius
+    wv = ti.Vector.ndarray(3, ti.f64, shape=(1, n, layout.NV))
     cells = np.zeros((1, cells_size(n)), dtype=np.int32)
     force = np.zeros((1, n, 3))
     energy = np.zeros((1, n))

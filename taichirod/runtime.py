@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import io
 import os
 import sys
+import textwrap
+
+import taichi as ti
+from taichi.lang import impl, kernel_impl
+from taichi.lang.ast import ast_transformer_utils
+from taichi.types import primitive_types, template
+
+from .errors import UserError
 
 _STATE = {"arch": None}
 
 
 def _has_gpu() -> bool:
-    import taichi as ti
-
     ti.set_logging_level(ti.ERROR)     # the probes log "[W] libcuda.so lib not found" otherwise
     for arch in (ti.cuda, ti.vulkan, ti.metal):
         try:
@@ -29,13 +36,9 @@ def init_taichi(arch: str = "cpu") -> str:
     `arch` is "cpu", "gpu" or "auto". "gpu" falls back to the CPU with a
     one-line warning when no GPU is present. Returns "cpu" or "gpu".
     """
-    import taichi as ti
-
     if _STATE["arch"] is not None:
         return _STATE["arch"]
     if arch not in ("cpu", "gpu", "auto"):
-        from .errors import UserError
-
         raise UserError(f"--arch: expected one of cpu, gpu, auto, got {arch!r}")
     use_gpu = False
     if arch in ("gpu", "auto"):
@@ -68,13 +71,6 @@ def lean_frontend() -> bool:
     caret lines are dropped); the second reads a function's source once.
     Set TAICHIROD_KERNEL_DEBUG=1 for Taichi's full messages. Applies to
     Taichi 1.7 only (the internals it replaces), and is skipped otherwise."""
-    import ast
-    import textwrap
-
-    import taichi as ti
-    from taichi.lang import impl, kernel_impl
-    from taichi.lang.ast import ast_transformer_utils as utils
-
     if tuple(ti.__version__[:2]) != (1, 7) or getattr(kernel_impl, "_taichirod_lean", False):
         return getattr(kernel_impl, "_taichirod_lean", False)
     original = kernel_impl._get_tree_and_ctx
@@ -102,13 +98,13 @@ def lean_frontend() -> bool:
         if is_kernel or is_real_function:
             for i in self.template_slot_locations:
                 global_vars[self.arguments[i].name] = args[i]
-        return tree, utils.ASTTransformerContext(
+        return tree, ast_transformer_utils.ASTTransformerContext(
             excluded_parameters=excluded_parameters, is_kernel=is_kernel, func=self, arg_features=arg_features,
             global_vars=global_vars, argument_data=args, src=src, start_lineno=start_lineno, file=file,
             ast_builder=ast_builder, is_real_function=is_real_function)
 
     get_tree_and_ctx.__wrapped__ = original
-    utils.ASTTransformerContext.get_pos_info = get_pos_info
+    ast_transformer_utils.ASTTransformerContext.get_pos_info = get_pos_info
     kernel_impl._get_tree_and_ctx = get_tree_and_ctx
     kernel_impl._taichirod_lean = True
     return True
@@ -124,8 +120,6 @@ def lean_compile():
     (3.75 against 1.68 MB cached, twice the first-launch time). The switches
     are read when a kernel is compiled, so the other kernels (RK4 included,
     bit-for-bit) keep Taichi's default passes."""
-    import taichi as ti
-
     cfg = ti.lang.impl.current_cfg()
     old = cfg.advanced_optimization, cfg.cfg_optimization
     cfg.advanced_optimization, cfg.cfg_optimization = True, False
@@ -158,10 +152,6 @@ class Launcher:
         return tuple(next(it) if a is None else a for a in self.args)
 
     def _build(self, full):
-        import taichi as ti
-        from taichi.lang import impl, kernel_impl
-        from taichi.types import primitive_types, template
-
         if tuple(ti.__version__[:2]) != (1, 7):
             return False
         prim = self.kernel._primal

@@ -13,167 +13,30 @@ import math
 import numpy as np
 import taichi as ti
 
-from . import diagnostics as D
-from . import layout as L
-from .integrators import imex as IM
-from .integrators import rk4 as RK4
-from .integrators import stage as STG
+from . import diagnostics
+from . import layout
+from .batch import BATCH_SHARED, batch_features, check_batch, noise_streams, rod_parameters
 from .contact import cells_size
-from .initial import initial_centreline, initial_twist
 from .errors import BlowUpError
+from .initial import initial_centreline, initial_twist
+from .integrators import imex
+from .integrators import rk4
+from .integrators import stage
+from .integrators import stage_lean
+from .integrators.step_size import WHOLE_STEPS_SLACK, adaptive, resolve_dt
+from .regrid import refine
 from .runtime import Launcher, init_taichi, lean_compile
-from .scene import AUTO, Scene, contact_dt_limit, drive, implicit_dt_max, stable_dt_estimate, turned
+from .scene import Scene, scene_from_dict
+
+__all__ = ["BATCH_SHARED", "Ensemble", "Simulation", "adaptive", "resolve_dt"]
 
 # Above this many nodes the parallel kernels win on a CPU (a parallel loop
 # costs ~0.1 ms to launch there); on a GPU they are always used.
 PARALLEL_NODES_CPU = 50_000
 # On a GPU a batch of at least this many rods runs one thread per rod.
 GPU_RODS_PER_THREAD = 64
-# Absolute floor of the implicit integrator's error norm, relative to the rod length
-# (and to the twist scale): motions smaller than this do not hold the step down.
-IMPLICIT_ATOL = 1e-6
-
-
-def resolve_dt(scene: Scene) -> float:
-    """The fixed step: scene.run.dt, or (RK4) the stability estimate, shrunk so
-    that the output interval is a whole number of steps. For the adaptive
-    implicit integrator (dt = "auto") this is the first step it tries."""
-    if scene.run.dt == AUTO:
-        if scene.run.integrator == "implicit":
-            return min(implicit_dt_max(scene), 0.01 * scene.run.output_interval)
-        dt = stable_dt_estimate(scene)
-    else:
-        dt = float(scene.run.dt)
-    per = max(1, math.ceil(scene.run.output_interval / dt - 1e-9))
-    return scene.run.output_interval / per
-
-
-def adaptive(scene: Scene) -> bool:
-    return scene.run.integrator == "implicit" and scene.run.dt == AUTO
-
-
-def _midpoints(y: np.ndarray, closed: bool) -> np.ndarray:
-    """Cubic midpoints (−y_{i−1} + 9y_i + 9y_{i+1} − y_{i+2})/16 of every edge;
-    an open rod's end edges use the quadratic (3y_0 + 6y_1 − y_2)/8."""
-    if closed:
-        return (-np.roll(y, 1, 0) + 9 * y + 9 * np.roll(y, -1, 0) - np.roll(y, -2, 0)) / 16.0
-    n = len(y)
-    if n < 4:
-        return 0.5 * (y[:-1] + y[1:])
-    m = np.empty((n - 1,) + y.shape[1:])
-    m[1:-1] = (-y[:-3] + 9 * y[1:-2] + 9 * y[2:-1] - y[3:]) / 16.0
-    m[0] = (3 * y[0] + 6 * y[1] - y[2]) / 8.0
-    m[-1] = (3 * y[-1] + 6 * y[-2] - y[-3]) / 8.0
-    return m
-
-
-def rod_parameters(scene: Scene) -> np.ndarray:
-    """The per-rod parameter row (layout.P_*) of a scene at t = 0."""
-    p = np.zeros(L.NP)
-    p[L.P_H] = scene.h
-    p[L.P_R] = scene.growth.rate
-    p[L.P_GINV] = scene.bending_stiffness      # A (renormalised: thermal.match_persistence)
-    p[L.P_OMEGA0] = scene.material.omega0
-    p[L.P_ETA1] = scene.drag.eta1
-    p[L.P_ETA2] = scene.drag.eta2
-    p[L.P_TRATIO] = scene.drag.tangential_ratio
-    p[L.P_ZROT] = scene.drag.rotational
-    p[L.P_FX], p[L.P_FY], p[L.P_FZ] = scene.load.body_force
-    a = scene.contact_radius
-    p[L.P_CRAD] = a
-    p[L.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
-    p[L.P_CEXCL] = scene.contact_exclusion_nodes
-    p[L.P_CCUT] = scene.contact.cutoff * 2.0 * a
-    if scene.has_ends:
-        for k, w in enumerate(("start", "end")):
-            p[L.P_HOLD0 + k] = scene.held_nodes(w)
-            spun = turned(scene, w)
-            p[L.P_TWC0 + k] = float(spun)
-            p[L.P_WEND0 + k] = scene.material.omega0 + getattr(scene.ends, f"{w}_moment")    # C = 1
-            p[L.P_DRATE0 + k], p[L.P_DSTOP0 + k] = drive(scene, w) if spun else (0.0, math.inf)
-            p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3] = getattr(scene.ends, f"{w}_force")
-    p[L.P_KT] = scene.thermal.kT
-    p[L.P_SEED] = scene.thermal.seed
-    p[L.P_FIXMAN] = float(scene.thermal.fixman)
-    if scene.run.integrator == "implicit":
-        p[L.P_DT] = resolve_dt(scene)
-        p[L.P_DT_MAX] = implicit_dt_max(scene) if adaptive(scene) else p[L.P_DT]
-        if scene.contact.enabled:      # the contact limit at u = 1, scaled in the kernel by the closest pair
-            p[L.P_DT_CONTACT] = contact_dt_limit(scene)
-            p[L.P_CONTACT_P] = 12.0 if scene.overdamped else 6.0
-            p[L.P_UMIN] = 1.0          # until the first evaluation says otherwise
-        p[L.P_DT_CEIL] = p[L.P_DT_MAX]
-        p[L.P_DT_MIN] = 1e-12 * scene.run.output_interval
-        p[L.P_DT_USE] = p[L.P_DT]
-        p[L.P_RTOL] = scene.run.rtol if adaptive(scene) else 0.0
-        p[L.P_ATOL] = IMPLICIT_ATOL
-        # the energy of a damped, unforced rod without contact never rises: a rise is the
-        # explicit part going unstable, and the attempt is rejected
-        # (a turning clamp works on the rod: no check then)
-        p[L.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0 and scene.thermal.kT == 0.0
-                              and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0
-                              and p[L.P_DRATE0] == 0.0 and p[L.P_DRATE1] == 0.0)
-        # a rise beyond this (relative) rejects: round-off for the inertial model; the overdamped
-        # one's position projection moves a resting rod by ~1e-12 and its energy with it
-        p[L.P_ERISE] = 1e-10 if scene.overdamped else 1e-12
-        p[L.P_FAC_TAU] = p[L.P_FAC_H] = -1.0
-    return p
-
-
-# keys that must agree across the rods of one batch (they fix array shapes or kernels)
-BATCH_SHARED = ("rod.topology", "rod.nodes", "contact.enabled", "growth.rate", "growth.regrid", "run.integrator",
-                "thermal.scheme",
-                "model.dynamics")
-
-
-def batch_features(scenes) -> int:
-    """The kernels' compile-time features (`layout.F_*`) for a batch: a term
-    is compiled in when any rod needs it (it then acts as 0 on the others)."""
-    f = 0
-    if scenes[0].contact.enabled:
-        f |= L.F_CONTACT
-    if any(sc.drag.tangential_ratio != 1.0 for sc in scenes):
-        f |= L.F_ANISO
-    if any(any(c != 0.0 for c in sc.load.body_force) for sc in scenes):
-        f |= L.F_BODY
-    if scenes[0].overdamped:
-        f |= L.F_OVERDAMPED
-    if any(sc.has_ends for sc in scenes):
-        f |= L.F_ENDS
-    if any(sc.thermal.kT > 0.0 for sc in scenes):
-        f |= L.F_THERMAL
-        if scenes[0].thermal.scheme == "midpoint":
-            f |= L.F_TMID
-    return f
-
-
-def noise_streams(scenes) -> np.ndarray:
-    """The noise stream of each rod of a batch: k for the k-th copy of the same
-    scene (so identical rods of an ensemble get their own noise), 0 for the
-    first, so a scene draws the same noise alone, as rod 0 of an ensemble, or
-    as a case batched in a sweep."""
-    seen: dict[str, int] = {}
-    out = np.zeros(len(scenes))
-    for b, sc in enumerate(scenes):
-        key = repr(sorted(sc.as_dict().items()))
-        out[b] = seen.get(key, 0)
-        seen[key] = out[b] + 1
-    return out
-
-
-def _check_batch(scenes) -> None:
-    from .errors import UserError
-
-    if not scenes:
-        raise UserError("an ensemble needs at least one scene")
-    if len({sc.thermal.kT > 0.0 for sc in scenes}) > 1:
-        raise UserError("thermal.kT: expected > 0 for every rod of an ensemble or for none (thermal rods take "
-                        "their own scheme)")
-    for key in BATCH_SHARED:
-        sec, k = key.split(".")
-        vals = {getattr(getattr(sc, sec), k) for sc in scenes}
-        if len(vals) > 1:
-            raise UserError(f"{key}: expected the same value for every rod of an ensemble, got {sorted(map(str, vals))}")
+# Relative slack of "h has doubled" and of a time reached: round-off does not count
+ROUNDOFF_SLACK = 1e-12
 
 
 class Simulation:
@@ -187,7 +50,7 @@ class Simulation:
         self._setup([scene], arch)
 
     def _setup(self, scenes, arch):
-        _check_batch(scenes)
+        check_batch(scenes)
         self.arch = init_taichi(arch)
         self.scenes = list(scenes)
         self.scene = self.scenes[0]
@@ -200,22 +63,22 @@ class Simulation:
         self.h_grid = self.scene.h  # rod 0's edge length right after the last regrid
         self.t_grid = 0.0           # and the time of that regrid
         self.regrids = 0
-        self.par = ti.ndarray(ti.f64, shape=(self.B, L.NP))
+        self.par = ti.ndarray(ti.f64, shape=(self.B, layout.NP))
         self._par_cache = None
         self._clock = None          # the implicit kernels' returned time (NaN: a rod failed); None: read par
         par = np.stack([rod_parameters(sc) for sc in self.scenes])
-        par[:, L.P_STREAM] = noise_streams(self.scenes)
+        par[:, layout.P_STREAM] = noise_streams(self.scenes)
         if self.implicit and not any(adaptive(sc) for sc in self.scenes):
-            par[:, L.P_DT] = par[:, L.P_DT_MAX] = par[:, L.P_DT_USE] = self._dt   # fixed: the rods' smallest step
+            par[:, layout.P_DT] = par[:, layout.P_DT_MAX] = par[:, layout.P_DT_USE] = self._dt   # fixed: the rods' smallest step
         self._set_par(par)
         self._alloc(self.scene.rod.nodes)
         x = np.stack([initial_centreline(sc) for sc in self.scenes])
         omega = np.stack([initial_twist(sc) for sc in self.scenes])
-        if self.feats & L.F_ENDS:
+        if self.feats & layout.F_ENDS:
             # the ends' twist: ω0 + M/C where it is held, the neighbour's where the end is turned
             for k, i, j in ((0, 0, 1), (1, -1, -2)):
-                spun = par[:, L.P_TWC0 + k] > 0
-                omega[:, i] = np.where(spun, omega[:, j], par[:, L.P_WEND0 + k])
+                spun = par[:, layout.P_TWC0 + k] > 0
+                omega[:, i] = np.where(spun, omega[:, j], par[:, layout.P_WEND0 + k])
         self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(omega.shape), project=True)
 
     # -- memory -------------------------------------------------------------
@@ -229,8 +92,8 @@ class Simulation:
         self.v = ti.Vector.ndarray(3, ti.f64, shape=(B, n))
         self.omega = ti.ndarray(ti.f64, shape=(B, n))
         self.spin = ti.ndarray(ti.f64, shape=(B, n))
-        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(B, n, L.NV))
-        self.ws = ti.ndarray(ti.f64, shape=(B, n, L.NS))
+        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(B, n, layout.NV))
+        self.ws = ti.ndarray(ti.f64, shape=(B, n, layout.NS))
         self.wv.fill(0.0)
         self.ws.fill(0.0)
         self.cells = ti.ndarray(ti.i32, shape=(B, cells_size(n) if self.contact else 1))
@@ -258,7 +121,7 @@ class Simulation:
             self.spin.from_numpy(self._batched(spin, 1))
         if project:
             om = self.omega.to_numpy()
-            STG.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
+            stage.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
             self.omega.from_numpy(om)
 
     # -- time stepping ------------------------------------------------------
@@ -283,27 +146,27 @@ class Simulation:
         if self.implicit:
             if self._clock is not None and self._clock == self._clock:
                 return self._clock
-            return float(self._par_column(L.P_T).min())
+            return float(self._par_column(layout.P_T).min())
         return self.t0 + self._nsteps * self._dt
 
     @property
     def dt(self) -> float:
         """The step in use (RK4: fixed; implicit: rod 0's current step)."""
         if self.implicit:
-            return float(self._par_column(L.P_DT_USE)[0])
+            return float(self._par_column(layout.P_DT_USE)[0])
         return self._dt
 
     @property
     def nsteps(self) -> int:
         """Steps taken (implicit: accepted steps of rod 0)."""
         if self.implicit:
-            return int(self._par_column(L.P_NACC)[0])
+            return int(self._par_column(layout.P_NACC)[0])
         return self._nsteps
 
     @property
     def rejected(self) -> int:
         """Rejected attempts of rod 0 (implicit, adaptive)."""
-        return int(self._par_column(L.P_NREJ)[0]) if self.implicit else 0
+        return int(self._par_column(layout.P_NREJ)[0]) if self.implicit else 0
 
     @property
     def failed(self) -> bool:
@@ -312,7 +175,7 @@ class Simulation:
             return False
         if self._clock is not None:
             return self._clock != self._clock
-        return bool(self._par_column(L.P_FAIL).max() > 0)
+        return bool(self._par_column(layout.P_FAIL).max() > 0)
 
     def failure(self) -> str:
         """Why the run cannot go on (empty while it can): the rods whose
@@ -320,23 +183,23 @@ class Simulation:
         if not self.failed:
             return ""
         p = self._par_numpy()
-        bad = np.flatnonzero(p[:, L.P_FAIL] > 0)
+        bad = np.flatnonzero(p[:, layout.P_FAIL] > 0)
         which = "" if self.B == 1 else f"rod(s) {', '.join(str(int(b)) for b in bad[:8])}: "
         b = int(bad[0])
-        return (f"{which}the adaptive step fell below its floor {p[b, L.P_DT_MIN]:.3g} at t = {p[b, L.P_T]:.6g} "
-                f"after {int(p[b, L.P_NREJ])} rejected attempts (the state blew up, or a force is too stiff "
+        return (f"{which}the adaptive step fell below its floor {p[b, layout.P_DT_MIN]:.3g} at t = {p[b, layout.P_T]:.6g} "
+                f"after {int(p[b, layout.P_NREJ])} rejected attempts (the state blew up, or a force is too stiff "
                 f"for the step control: check the scene's contact, loads and run.rtol)")
 
     @property
     def h(self) -> float:
         """Current edge length of rod 0."""
-        return float(self._par_numpy()[0, L.P_H])
+        return float(self._par_numpy()[0, layout.P_H])
 
     def _regrids_on(self) -> bool:
         return self.scene.growth.rate > 0 and self.scene.growth.regrid
 
     def _regrid_due(self) -> bool:
-        return self._regrids_on() and self.h >= 2.0 * self.h_grid * (1 - 1e-12)
+        return self._regrids_on() and self.h >= 2.0 * self.h_grid * (1 - ROUNDOFF_SLACK)
 
     def step(self, n: int = 1):
         """Advance n steps (RK4: of size dt; implicit: n attempts, accepted or
@@ -351,7 +214,7 @@ class Simulation:
             if self._regrids_on():
                 # steps until h reaches 2·h_grid (regrid at the first step boundary past it)
                 h = self.h
-                need = max(1, math.ceil(math.log(2.0 * self.h_grid / h) / (r * self._dt) - 1e-9))
+                need = max(1, math.ceil(math.log(2.0 * self.h_grid / h) / (r * self._dt) - WHOLE_STEPS_SLACK))
                 k = min(n, need)
             self._step_raw(k)
             n -= k
@@ -363,12 +226,12 @@ class Simulation:
         if self._parallel():
             for _ in range(n):
                 for s in range(4):
-                    RK4.stage_parallel(*args, self.cells, self._dt, s, self.closed, self.feats)
-                RK4.finish_parallel(*args, self._dt, self.closed, self.feats)
+                    rk4.stage_parallel(*args, self.cells, self._dt, s, self.closed, self.feats)
+                rk4.finish_parallel(*args, self._dt, self.closed, self.feats)
         elif self.B > 1 or self.arch == "gpu":
-            RK4.advance_rods(*args, self.cells, self._dt, n, self.closed, self.feats)
+            rk4.advance_rods(*args, self.cells, self._dt, n, self.closed, self.feats)
         else:
-            RK4.advance_serial(*args, self.cells, self._dt, n, self.closed, self.feats)
+            rk4.advance_serial(*args, self.cells, self._dt, n, self.closed, self.feats)
         self._nsteps += n
         self._par_cache = None
 
@@ -385,14 +248,14 @@ class Simulation:
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par)
         if self._parallel():
             for _ in range(max_attempts):
-                IM.begin_parallel(*args, t_target, self.closed, self.feats)
-                for s in range(1 if (self.feats & L.F_THERMAL) and not (self.feats & L.F_TMID) else 2):
-                    IM.stage_parallel(*args, self.cells, s, self.closed, self.feats)
-                if IM.finish_parallel(*args, t_target, self.closed, self.feats) == 0:
+                imex.begin_parallel(*args, t_target, self.closed, self.feats)
+                for s in range(1 if (self.feats & layout.F_THERMAL) and not (self.feats & layout.F_TMID) else 2):
+                    imex.stage_parallel(*args, self.cells, s, self.closed, self.feats)
+                if imex.finish_parallel(*args, t_target, self.closed, self.feats) == 0:
                     break
             self._clock = None
             return
-        kernel = IM.advance_rods if (self.B > 1 or self.arch == "gpu") else IM.advance_serial
+        kernel = imex.advance_rods if (self.B > 1 or self.arch == "gpu") else imex.advance_serial
         launch = self._launchers.get(kernel)
         if launch is None:
             launch = self._launchers[kernel] = Launcher(kernel, (*args, self.cells, None, None, self.closed, self.feats))
@@ -436,7 +299,7 @@ class Simulation:
         t_end: an array (frames, rods, nodes, 3), e.g. for `stats`."""
         self.advance_to(t_eq)
         t, xs = t_eq, []
-        while t < t_end - 1e-12:
+        while t < t_end - ROUNDOFF_SLACK:
             t += every
             self.advance_to(t)
             xs.append(self.x.to_numpy())
@@ -454,14 +317,14 @@ class Simulation:
         total exact). Spin: linear in the edge index, conserving Σ h m.
         """
         xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
-        rods = [_refine(xs[b], vs[b], oms[b], sps[b], self.closed) for b in range(self.B)]
+        rods = [refine(xs[b], vs[b], oms[b], sps[b], self.closed) for b in range(self.B)]
         x, v, omega, spin = (np.stack([r[k] for r in rods]) for k in range(4))
         p = self._par_numpy().copy()
-        p[:, L.P_H] *= 0.5
+        p[:, layout.P_H] *= 0.5
         for b, sc in enumerate(self.scenes):
-            p[b, L.P_CEXCL] = sc.exclusion_nodes(p[b, L.P_H])
-        p[:, L.P_FAC_TAU] = p[:, L.P_FAC_H] = -1.0      # the implicit systems change size
-        self.h_grid = float(p[0, L.P_H])
+            p[b, layout.P_CEXCL] = sc.exclusion_nodes(p[b, layout.P_H])
+        p[:, layout.P_FAC_TAU] = p[:, layout.P_FAC_H] = -1.0      # the implicit systems change size
+        self.h_grid = float(p[0, layout.P_H])
         self._set_par(p)
         self.set_state(x=x, v=v, omega=omega, spin=spin, project=True)
         self.regrids += 1
@@ -482,7 +345,7 @@ class Simulation:
     def load_state_dict(self, state: dict) -> None:
         """Restore a `state_dict` (same scenes); continues exactly where it left off."""
         par = self._batched(state["par"], 1).copy()
-        par[:, L.P_FAC_TAU] = par[:, L.P_FAC_H] = -1.0   # factors are not saved: refactor (bit-identically)
+        par[:, layout.P_FAC_TAU] = par[:, layout.P_FAC_H] = -1.0   # factors are not saved: refactor (bit-identically)
         self._set_par(par)
         self.set_state(x=state["x"], v=state["v"], omega=state["omega"], spin=state["spin"], project=False)
         self.t0 = float(state["t0"])
@@ -495,11 +358,11 @@ class Simulation:
     # -- output -------------------------------------------------------------
     def _evaluate(self):
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells, self.closed, self.feats)
-        if self.scene.overdamped or self.feats & L.F_ENDS:
+        if self.scene.overdamped or self.feats & layout.F_ENDS:
             with lean_compile():
-                STG.evaluate_overdamped(*args)      # the lean evaluation (held ends live there)
+                stage_lean.evaluate_overdamped(*args)      # the lean evaluation (held ends live there)
         else:
-            STG.evaluate(*args)
+            stage.evaluate(*args)
 
     def snapshot(self, rod: int = 0) -> dict:
         """NumPy copies of one rod's state: x (N,3), v, omega (N,), spin
@@ -515,26 +378,26 @@ class Simulation:
         xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
         ws, par = self.ws.to_numpy(), self._par_numpy()
         ne = self.n if self.closed else self.n - 1
-        wf = self.wv.to_numpy()[:, :, L.V_F] if self.feats & L.F_ENDS else None
+        wf = self.wv.to_numpy()[:, :, layout.V_F] if self.feats & layout.F_ENDS else None
         rows_by_excl = {}      # one min-distance launch per distinct exclusion, not per rod
         out = []
         for rod in rods:
             snap = {
-                "t": float(par[rod, L.P_T]) if self.implicit else self.t,
-                "dt": float(par[rod, L.P_DT_USE]) if self.implicit else self._dt,
-                "steps": int(par[rod, L.P_NACC]) if self.implicit else self._nsteps,
-                "rejected": int(par[rod, L.P_NREJ]) if self.implicit else 0,
-                "h": float(par[rod, L.P_H]),
+                "t": float(par[rod, layout.P_T]) if self.implicit else self.t,
+                "dt": float(par[rod, layout.P_DT_USE]) if self.implicit else self._dt,
+                "steps": int(par[rod, layout.P_NACC]) if self.implicit else self._nsteps,
+                "rejected": int(par[rod, layout.P_NREJ]) if self.implicit else 0,
+                "h": float(par[rod, layout.P_H]),
                 "x": xs[rod],
                 "v": vs[rod],
                 "omega": oms[rod],
                 "spin": sps[rod][:ne],
-                "tension": ws[rod, :ne, L.S_TEN].copy(),
-                "curvature": D.curvature(xs[rod], self.closed),
-                "min_distance": self._min_distance(rod, int(par[rod, L.P_CEXCL]), rows_by_excl),
+                "tension": ws[rod, :ne, layout.S_TEN].copy(),
+                "curvature": diagnostics.curvature(xs[rod], self.closed),
+                "min_distance": self._min_distance(rod, int(par[rod, layout.P_CEXCL]), rows_by_excl),
             }
             if self.contact:
-                snap["contact_energy"] = float(np.sum(ws[rod, :, L.S_DEN]))
+                snap["contact_energy"] = float(np.sum(ws[rod, :, layout.S_DEN]))
             if not self.closed:
                 snap.update(self._end_loads(rod, par[rod], xs[rod], oms[rod], wf))
             out.append(snap)
@@ -550,22 +413,22 @@ class Simulation:
         force = np.zeros((2, 3))
         held = (0, 0)
         if wf is not None:
-            held = (int(p[L.P_HOLD0]), int(p[L.P_HOLD1]))
+            held = (int(p[layout.P_HOLD0]), int(p[layout.P_HOLD1]))
             for k, nodes in enumerate((slice(0, held[0]), slice(self.n - held[1], self.n))):
                 if held[k]:
                     force[k] = -wf[rod, nodes].sum(axis=0)
                 else:
-                    force[k] = p[L.P_EF0 + 3 * k:L.P_EF0 + 3 * k + 3]
+                    force[k] = p[layout.P_EF0 + 3 * k:layout.P_EF0 + 3 * k + 3]
         # a turned end's vertex lies beyond its clamp point (the midpoint of the end edge): its twist is the
         # clamp's, so Tw and the twist energy leave it out and the end moment is read at the next vertex
-        spun = (p[L.P_TWC0] > 0, p[L.P_TWC1] > 0) if wf is not None else (False, False)
-        weights = D.vertex_weights(self.n, False)
+        spun = (p[layout.P_TWC0] > 0, p[layout.P_TWC1] > 0) if wf is not None else (False, False)
+        weights = diagnostics.vertex_weights(self.n, False)
         weights[0] *= not spun[0]
         weights[-1] *= not spun[1]
         moment = np.array([omega[1] if spun[0] else omega[0], omega[-2] if spun[1] else omega[-1]])
         a = 0.5 * (x[0] + x[1]) if held[0] == 2 else x[0]          # the clamp points
         b = 0.5 * (x[-1] + x[-2]) if held[1] == 2 else x[-1]
-        out = {"end_force": force, "end_moment": moment - p[L.P_OMEGA0], "extension": float(np.linalg.norm(b - a)),
+        out = {"end_force": force, "end_moment": moment - p[layout.P_OMEGA0], "extension": float(np.linalg.norm(b - a)),
                "twist_weights": weights}
         if held[0] == 2:
             t0 = x[1] - x[0]
@@ -575,7 +438,7 @@ class Simulation:
     def min_distance(self, rod: int = 0) -> float:
         """Smallest distance between points more than the contact exclusion
         apart along the rod (inf when the rod is too short to have such a pair)."""
-        return self._min_distance(rod, int(self._par_numpy()[rod, L.P_CEXCL]))
+        return self._min_distance(rod, int(self._par_numpy()[rod, layout.P_CEXCL]))
 
     def _min_distance(self, rod: int, excl: int, cache: dict | None = None) -> float:
         """`diagnostics.min_distance` of one rod (NumPy, no kernel to compile);
@@ -583,50 +446,22 @@ class Simulation:
         cache = {} if cache is None else cache
         if "x" not in cache:
             cache["x"] = self.x.to_numpy()
-        return D.min_distance(cache["x"][rod], excl, self.closed)
+        return diagnostics.min_distance(cache["x"][rod], excl, self.closed)
 
     def forces(self, rod: int = 0) -> np.ndarray:
         """Node forces q (everything but tension) at the current state."""
         self._evaluate()
-        return self.wv.to_numpy()[rod, :, L.V_Q].copy()
+        return self.wv.to_numpy()[rod, :, layout.V_Q].copy()
 
     def diagnostics(self, snap: dict | None = None, rod: int = 0) -> dict:
         """The diagnostics columns (`diagnostics.COLUMNS`) of one rod at the
         current state, or of `snap` if given (a snapshot of that rod)."""
         snap = self.snapshot(rod) if snap is None else snap
         sc = self.scenes[rod]
-        return D.compute(snap, 1.0 / sc.bending_stiffness, sc.material.omega0, self.closed, overdamped=sc.overdamped,
+        return diagnostics.compute(snap, 1.0 / sc.bending_stiffness, sc.material.omega0, self.closed, overdamped=sc.overdamped,
                          units=sc.units)
 
 
-def _refine(x, v, om, sp, closed):
-    """One rod's arrays with a node inserted in every edge (see `regrid`)."""
-    n = len(x)
-    xm = _midpoints(x, closed)
-    vm = _midpoints(v, closed)
-    om_m = _midpoints(om, closed)
-    new_n = 2 * n if closed else 2 * n - 1
-    ne = n if closed else n - 1
-    if not closed:
-        # trapezoid total exact: (h/2)(Σ w ω_old + Σ ω_mid) = h Σ w ω_old ⇔ Σ ω_mid = Σ w ω_old
-        om_m = om_m + (np.sum(D.vertex_weights(n, closed) * om) - np.sum(om_m)) / ne
-    xn = np.empty((new_n, 3))
-    vn = np.empty((new_n, 3))
-    omega = np.empty(new_n)
-    spin = np.zeros(new_n)
-    xn[0::2], xn[1::2] = x, xm
-    vn[0::2], vn[1::2] = v, vm
-    omega[0::2], omega[1::2] = om, om_m
-    # spin on the two halves of edge j: linear in j, (3m_j + m_{j∓1})/4; Σ h m is kept
-    m = sp[:ne]
-    if closed:
-        m_prev, m_next = np.roll(m, 1), np.roll(m, -1)
-    else:
-        m_prev = np.concatenate([m[:1], m[:-1]])
-        m_next = np.concatenate([m[1:], m[-1:]])
-    spin[0:2 * ne:2] = 0.25 * (3.0 * m + m_prev)
-    spin[1:2 * ne:2] = 0.25 * (3.0 * m + m_next)
-    return xn, vn, omega, spin
 
 
 class Ensemble(Simulation):
@@ -642,8 +477,6 @@ class Ensemble(Simulation):
     @classmethod
     def sweep(cls, scene: Scene, key: str, values, arch: str = "cpu") -> "Ensemble":
         """One rod per value of a dotted scene key, e.g. sweep(s, "twist.total", [1.5, 1.6, …])."""
-        from .scene import scene_from_dict
-
         sec, k = key.split(".")
         scenes = []
         for val in values:

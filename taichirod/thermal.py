@@ -33,7 +33,7 @@ Woodbury correction of the two corner entries.
 
 import taichi as ti
 
-from . import layout as L
+from . import layout
 from .grid import node_mass, wrap
 from .tridiagonal import inv_mass_held, node_tangent
 
@@ -83,27 +83,27 @@ def draw_noise(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1,
     edge, for the step P_DT_TRY; the counter is the rod's attempt count."""
     ne = n if ti.static(closed) else n - 1
     for b, i in ti.ndrange((b0, b1), n):
-        kt = par[b, L.P_KT]
-        dt = par[b, L.P_DT_TRY]
-        h = par[b, L.P_H]
-        z = normals4(ti.cast(par[b, L.P_SEED], ti.i64), ti.cast(par[b, L.P_STREAM], ti.i64),
-                     ti.cast(par[b, L.P_NACC] + par[b, L.P_NREJ], ti.i64), i)
-        sf = ti.sqrt(2.0 * par[b, L.P_ETA1] * node_mass(h, i, n, closed) * kt / dt)
-        wv[b, i, L.V_NZ] = sf * ti.Vector([z[0], z[1], z[2]])
+        kt = par[b, layout.P_KT]
+        dt = par[b, layout.P_DT_TRY]
+        h = par[b, layout.P_H]
+        z = normals4(ti.cast(par[b, layout.P_SEED], ti.i64), ti.cast(par[b, layout.P_STREAM], ti.i64),
+                     ti.cast(par[b, layout.P_NACC] + par[b, layout.P_NREJ], ti.i64), i)
+        sf = ti.sqrt(2.0 * par[b, layout.P_ETA1] * node_mass(h, i, n, closed) * kt / dt)
+        wv[b, i, layout.V_NZ] = sf * ti.Vector([z[0], z[1], z[2]])
         sm = 0.0
         if ti.static(closed) or i < ne:
-            if ti.static(feats & L.F_OVERDAMPED):
-                sm = ti.sqrt(2.0 * kt / (par[b, L.P_ZROT] * h * dt))
+            if ti.static(feats & layout.F_OVERDAMPED):
+                sm = ti.sqrt(2.0 * kt / (par[b, layout.P_ZROT] * h * dt))
             else:
-                sm = ti.sqrt(2.0 * par[b, L.P_ETA2] * kt / (h * dt))
-        ws[b, i, L.S_NZ] = sm * z[3]
+                sm = ti.sqrt(2.0 * par[b, layout.P_ETA2] * kt / (h * dt))
+        ws[b, i, layout.S_NZ] = sm * z[3]
 
 
 @ti.func
 def _c(wv: ti.template(), b, v, n, closed: ti.template()):
     """c_v = t_{v−1}·t_v at vertex v."""
     vm = wrap(v - 1, n, closed)
-    return wv[b, vm, L.V_T].dot(wv[b, v, L.V_T])
+    return wv[b, vm, layout.V_T].dot(wv[b, v, layout.V_T])
 
 
 @ti.func
@@ -111,7 +111,7 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
                     feats: ti.template()):
     """S_FW[v] = ∂U_F/∂c_v for rod b (serial, O(N))."""
     ne = n if ti.static(closed) else n - 1
-    kt = par[b, L.P_KT]
+    kt = par[b, layout.P_KT]
     # G without a closed rod's corners: diagonal a_j = iw_j + iw_{j+1}, b_j = G_{j,j+1} = −iw_{j+1} c_{j+1}
     for j in range(ne):
         jp = wrap(j + 1, n, closed)
@@ -119,8 +119,8 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
         d = a
         if j > 0:
             bm = -inv_mass_held(par, b, j, n, closed, feats) * _c(wv, b, j, n, closed)
-            d = a - bm * bm / ws[b, j - 1, L.S_FA]
-        ws[b, j, L.S_FA] = d
+            d = a - bm * bm / ws[b, j - 1, layout.S_FA]
+        ws[b, j, layout.S_FA] = d
     for k in range(ne):
         j = ne - 1 - k
         jp = wrap(j + 1, n, closed)
@@ -128,21 +128,21 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
         e = a
         if j < ne - 1:
             bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
-            e = a - bj * bj / ws[b, j + 1, L.S_FB]
-        ws[b, j, L.S_FB] = e
+            e = a - bj * bj / ws[b, j + 1, layout.S_FB]
+        ws[b, j, layout.S_FB] = e
     for v in range(n):
-        ws[b, v, L.S_FW] = 0.0
+        ws[b, v, layout.S_FW] = 0.0
     for j in range(ne - 1):     # (T⁻¹)_{j,j+1}, the edges at vertex j+1
         bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
-        ginv = -bj / (ws[b, j, L.S_FA] * ws[b, j + 1, L.S_FB] - bj * bj)
-        ws[b, j + 1, L.S_FW] = ginv
+        ginv = -bj / (ws[b, j, layout.S_FA] * ws[b, j + 1, layout.S_FB] - bj * bj)
+        ws[b, j + 1, layout.S_FW] = ginv
     if ti.static(closed):
         # Woodbury: G = T + U C Uᵀ, U = [e_0, e_m], C = β[[0,1],[1,0]], β = G_{m,0} = −iw_0 c_0;
         # G⁻¹ = T⁻¹ − W C S⁻¹ Wᵀ with W = [p, q] = T⁻¹U and S = I + UᵀW C
         m = ne - 1
         beta = -inv_mass_held(par, b, 0, n, closed, feats) * _c(wv, b, 0, n, closed)
         for rhs in ti.static(range(2)):
-            slot = L.S_FP if rhs == 0 else L.S_FQ
+            slot = layout.S_FP if rhs == 0 else layout.S_FQ
             # forward (pivots d_j in S_FA), then back substitution
             for j in range(ne):
                 r = 0.0
@@ -150,17 +150,17 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
                     r = 1.0
                 if j > 0:
                     bm = -inv_mass_held(par, b, j, n, closed, feats) * _c(wv, b, j, n, closed)
-                    r -= bm / ws[b, j - 1, L.S_FA] * ws[b, j - 1, slot]
+                    r -= bm / ws[b, j - 1, layout.S_FA] * ws[b, j - 1, slot]
                 ws[b, j, slot] = r
-            ws[b, m, slot] = ws[b, m, slot] / ws[b, m, L.S_FA]
+            ws[b, m, slot] = ws[b, m, slot] / ws[b, m, layout.S_FA]
             for k in range(1, ne):
                 j = m - k
                 bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
-                ws[b, j, slot] = (ws[b, j, slot] - bj * ws[b, j + 1, slot]) / ws[b, j, L.S_FA]
-        p0 = ws[b, 0, L.S_FP]
-        pm = ws[b, m, L.S_FP]
-        q0 = ws[b, 0, L.S_FQ]
-        qm = ws[b, m, L.S_FQ]
+                ws[b, j, slot] = (ws[b, j, slot] - bj * ws[b, j + 1, slot]) / ws[b, j, layout.S_FA]
+        p0 = ws[b, 0, layout.S_FP]
+        pm = ws[b, m, layout.S_FP]
+        q0 = ws[b, 0, layout.S_FQ]
+        qm = ws[b, m, layout.S_FQ]
         s00 = 1.0 + beta * q0
         s01 = beta * p0
         s10 = beta * qm
@@ -182,17 +182,17 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
                 jp = 0
                 tinv = pm          # (T⁻¹)_{m,0}
             else:
-                tinv = ws[b, jp, L.S_FW]
-            pa = ws[b, j, L.S_FP]
-            qa = ws[b, j, L.S_FQ]
-            pb = ws[b, jp, L.S_FP]
-            qb = ws[b, jp, L.S_FQ]
+                tinv = ws[b, jp, layout.S_FW]
+            pa = ws[b, j, layout.S_FP]
+            qa = ws[b, j, layout.S_FQ]
+            pb = ws[b, jp, layout.S_FP]
+            qb = ws[b, jp, layout.S_FQ]
             corr = pa * (k00 * pb + k01 * qb) + qa * (k10 * pb + k11 * qb)
-            ws[b, jp, L.S_FA] = tinv - corr      # pivots no longer needed: (G⁻¹) at vertex jp
+            ws[b, jp, layout.S_FA] = tinv - corr      # pivots no longer needed: (G⁻¹) at vertex jp
         for v in range(n):
-            ws[b, v, L.S_FW] = ws[b, v, L.S_FA]
+            ws[b, v, layout.S_FW] = ws[b, v, layout.S_FA]
     for v in range(n):
-        ws[b, v, L.S_FW] = -kt * inv_mass_held(par, b, v, n, closed, feats) * ws[b, v, L.S_FW] * par[b, L.P_FIXMAN]
+        ws[b, v, layout.S_FW] = -kt * inv_mass_held(par, b, v, n, closed, feats) * ws[b, v, layout.S_FW] * par[b, layout.P_FIXMAN]
 
 
 @ti.func
@@ -205,30 +205,30 @@ def thermal_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
         _fixman_weights(wv, ws, par, b, n, closed, feats)
     for b, j in ti.ndrange((b0, b1), ne):
         # ∂U_F/∂e_j = Σ over the vertices v = j, j+1 of edge j: W_v ∂c_v/∂e_j, ∂(t·t′)/∂e = (t′ − (t·t′)t)/l
-        t = wv[b, j, L.V_T]
+        t = wv[b, j, layout.V_T]
         g = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(closed) or j > 0:
             jm = wrap(j - 1, n, closed)
-            tm = wv[b, jm, L.V_T]
-            g += ws[b, j, L.S_FW] * (tm - tm.dot(t) * t)
+            tm = wv[b, jm, layout.V_T]
+            g += ws[b, j, layout.S_FW] * (tm - tm.dot(t) * t)
         if ti.static(closed) or j < ne - 1:
             jp = wrap(j + 1, n, closed)
-            tp = wv[b, jp, L.V_T]
-            g += ws[b, jp, L.S_FW] * (tp - tp.dot(t) * t)
-        wv[b, j, L.V_FXE] = g / ws[b, j, L.S_L]
+            tp = wv[b, jp, layout.V_T]
+            g += ws[b, jp, layout.S_FW] * (tp - tp.dot(t) * t)
+        wv[b, j, layout.V_FXE] = g / ws[b, j, layout.S_L]
     for b, i in ti.ndrange((b0, b1), n):
-        f = wv[b, i, L.V_NZ]
-        if ti.static(feats & L.F_ANISO):
-            if ti.static(not (feats & L.F_OVERDAMPED)):
+        f = wv[b, i, layout.V_NZ]
+        if ti.static(feats & layout.F_ANISO):
+            if ti.static(not (feats & layout.F_OVERDAMPED)):
                 nt = node_tangent(wv, b, i, n, closed)
-                f -= (1.0 - ti.sqrt(par[b, L.P_TRATIO])) * nt.dot(f) * nt
+                f -= (1.0 - ti.sqrt(par[b, layout.P_TRATIO])) * nt.dot(f) * nt
         # −∂U_F/∂x_i = ∂U_F/∂e_i − ∂U_F/∂e_{i−1}
         if ti.static(closed) or i < ne:
-            f += wv[b, i, L.V_FXE]
+            f += wv[b, i, layout.V_FXE]
         if ti.static(closed) or i > 0:
             im = wrap(i - 1, n, closed)
-            f -= wv[b, im, L.V_FXE]
-        wv[b, i, L.V_Q] += f
+            f -= wv[b, im, layout.V_FXE]
+        wv[b, i, layout.V_Q] += f
 
 
 @ti.func
@@ -238,5 +238,5 @@ def dminus_noise(ws: ti.template(), par: ti.template(), b, i, n, closed: ti.temp
     r = 0.0
     if ti.static(closed) or (i > 0 and i < n - 1):
         im = wrap(i - 1, n, closed)
-        r = (ws[b, i, L.S_NZ] - ws[b, im, L.S_NZ]) / par[b, L.P_H]
+        r = (ws[b, i, layout.S_NZ] - ws[b, im, layout.S_NZ]) / par[b, layout.P_H]
     return r

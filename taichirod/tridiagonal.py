@@ -15,7 +15,7 @@ loop; rods of a batch solve in parallel.
 
 import taichi as ti
 
-from . import layout as L
+from . import layout
 from .grid import inv_mass, node_mass
 
 
@@ -29,13 +29,13 @@ def _coeffs(wv: ti.template(), b, j, n, h, closed: ti.template()):
     k1 = (j + 1) % n
     mu0 = node_mass(h, j, n, closed)
     mu1 = node_mass(h, k1, n, closed)
-    t = wv[b, j, L.V_T]
+    t = wv[b, j, layout.V_T]
     a = 0.0
     c = 0.0
     if ti.static(closed) or j > 0:
-        a = t.dot(wv[b, jm, L.V_T]) / mu0
+        a = t.dot(wv[b, jm, layout.V_T]) / mu0
     if ti.static(closed) or j < ne - 1:
-        c = t.dot(wv[b, jp, L.V_T]) / mu1
+        c = t.dot(wv[b, jp, layout.V_T]) / mu1
     d = -(1.0 / mu0 + 1.0 / mu1)
     return a, d, c
 
@@ -46,17 +46,17 @@ def solve_rod(wv: ti.template(), ws: ti.template(), b, n, h, closed: ti.template
     if ti.static(not closed):
         ne = n - 1
         a, d, c = _coeffs(wv, b, 0, n, h, closed)
-        ws[b, 0, L.S_CP] = c / d
-        ws[b, 0, L.S_Y] = ws[b, 0, L.S_RHS] / d
+        ws[b, 0, layout.S_CP] = c / d
+        ws[b, 0, layout.S_Y] = ws[b, 0, layout.S_RHS] / d
         for j in range(1, ne):
             a, d, c = _coeffs(wv, b, j, n, h, closed)
-            m = d - a * ws[b, j - 1, L.S_CP]
-            ws[b, j, L.S_CP] = c / m
-            ws[b, j, L.S_Y] = (ws[b, j, L.S_RHS] - a * ws[b, j - 1, L.S_Y]) / m
-        ws[b, ne - 1, L.S_SOL] = ws[b, ne - 1, L.S_Y]
+            m = d - a * ws[b, j - 1, layout.S_CP]
+            ws[b, j, layout.S_CP] = c / m
+            ws[b, j, layout.S_Y] = (ws[b, j, layout.S_RHS] - a * ws[b, j - 1, layout.S_Y]) / m
+        ws[b, ne - 1, layout.S_SOL] = ws[b, ne - 1, layout.S_Y]
         for k in range(1, ne):
             j = ne - 1 - k
-            ws[b, j, L.S_SOL] = ws[b, j, L.S_Y] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_SOL]
+            ws[b, j, layout.S_SOL] = ws[b, j, layout.S_Y] - ws[b, j, layout.S_CP] * ws[b, j + 1, layout.S_SOL]
     else:
         # cyclic: A = A' + u vᵀ with u = (γ, 0, …, 0, c_{n−1}), v = (1, 0, …, 0, a_0/γ)
         ne = n
@@ -65,9 +65,9 @@ def solve_rod(wv: ti.template(), ws: ti.template(), b, n, h, closed: ti.template
         gam = -d0
         # forward sweep for two right-hand sides: y (rhs) and z (u)
         dd = d0 - gam
-        ws[b, 0, L.S_CP] = c0 / dd
-        ws[b, 0, L.S_Y] = ws[b, 0, L.S_RHS] / dd
-        ws[b, 0, L.S_Z] = gam / dd
+        ws[b, 0, layout.S_CP] = c0 / dd
+        ws[b, 0, layout.S_Y] = ws[b, 0, layout.S_RHS] / dd
+        ws[b, 0, layout.S_Z] = gam / dd
         for j in range(1, ne):
             a, d, c = _coeffs(wv, b, j, n, h, closed)
             u = 0.0
@@ -75,19 +75,19 @@ def solve_rod(wv: ti.template(), ws: ti.template(), b, n, h, closed: ti.template
                 d = d - a0 * cl / gam
                 c = 0.0
                 u = cl
-            m = d - a * ws[b, j - 1, L.S_CP]
-            ws[b, j, L.S_CP] = c / m
-            ws[b, j, L.S_Y] = (ws[b, j, L.S_RHS] - a * ws[b, j - 1, L.S_Y]) / m
-            ws[b, j, L.S_Z] = (u - a * ws[b, j - 1, L.S_Z]) / m
+            m = d - a * ws[b, j - 1, layout.S_CP]
+            ws[b, j, layout.S_CP] = c / m
+            ws[b, j, layout.S_Y] = (ws[b, j, layout.S_RHS] - a * ws[b, j - 1, layout.S_Y]) / m
+            ws[b, j, layout.S_Z] = (u - a * ws[b, j - 1, layout.S_Z]) / m
         # back substitution, in place
         for k in range(1, ne):
             j = ne - 1 - k
-            ws[b, j, L.S_Y] = ws[b, j, L.S_Y] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_Y]
-            ws[b, j, L.S_Z] = ws[b, j, L.S_Z] - ws[b, j, L.S_CP] * ws[b, j + 1, L.S_Z]
-        fac = (ws[b, 0, L.S_Y] + a0 / gam * ws[b, ne - 1, L.S_Y]) / (
-            1.0 + ws[b, 0, L.S_Z] + a0 / gam * ws[b, ne - 1, L.S_Z])
+            ws[b, j, layout.S_Y] = ws[b, j, layout.S_Y] - ws[b, j, layout.S_CP] * ws[b, j + 1, layout.S_Y]
+            ws[b, j, layout.S_Z] = ws[b, j, layout.S_Z] - ws[b, j, layout.S_CP] * ws[b, j + 1, layout.S_Z]
+        fac = (ws[b, 0, layout.S_Y] + a0 / gam * ws[b, ne - 1, layout.S_Y]) / (
+            1.0 + ws[b, 0, layout.S_Z] + a0 / gam * ws[b, ne - 1, layout.S_Z])
         for j in range(ne):
-            ws[b, j, L.S_SOL] = ws[b, j, L.S_Y] - fac * ws[b, j, L.S_Z]
+            ws[b, j, layout.S_SOL] = ws[b, j, layout.S_Y] - fac * ws[b, j, layout.S_Z]
 
 
 @ti.func
@@ -96,10 +96,10 @@ def constraint_force(wv: ti.template(), ws: ti.template(), b, i, n, closed: ti.t
     f = ti.Vector([0.0, 0.0, 0.0])
     ne = n if ti.static(closed) else n - 1
     if ti.static(closed) or i < ne:
-        f += ws[b, i, L.S_SOL] * wv[b, i, L.V_T]
+        f += ws[b, i, layout.S_SOL] * wv[b, i, layout.V_T]
     if ti.static(closed) or i > 0:
         im = (i - 1 + n) % n
-        f -= ws[b, im, L.S_SOL] * wv[b, im, L.V_T]
+        f -= ws[b, im, layout.S_SOL] * wv[b, im, layout.V_T]
     return f
 
 
@@ -127,14 +127,14 @@ def _next(j, ne, closed: ti.template()):
 def is_held(par: ti.template(), b, i, n):
     """Node i is held by a pinned (the end node) or clamped (the end node and
     its neighbour) end (`layout.P_HOLD0/1`)."""
-    return ti.cast(i, ti.f64) < par[b, L.P_HOLD0] or ti.cast(n - 1 - i, ti.f64) < par[b, L.P_HOLD1]
+    return ti.cast(i, ti.f64) < par[b, layout.P_HOLD0] or ti.cast(n - 1 - i, ti.f64) < par[b, layout.P_HOLD1]
 
 
 @ti.func
 def free_factor(par: ti.template(), b, i, n, feats: ti.template()):
     """0 for a held node, 1 otherwise (always 1 without F_ENDS)."""
     f = 1.0
-    if ti.static(feats & L.F_ENDS):
+    if ti.static(feats & layout.F_ENDS):
         if is_held(par, b, i, n):
             f = 0.0
     return f
@@ -143,7 +143,7 @@ def free_factor(par: ti.template(), b, i, n, feats: ti.template()):
 @ti.func
 def inv_mass_held(par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
     """1/μ_i, 0 at a held node: the response of a node to a force."""
-    return inv_mass(par[b, L.P_IH], i, n, closed) * free_factor(par, b, i, n, feats)
+    return inv_mass(par[b, layout.P_IH], i, n, closed) * free_factor(par, b, i, n, feats)
 
 
 @ti.func
@@ -153,13 +153,13 @@ def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
     ne = n if ti.static(closed) else n - 1
     t = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(closed) or i < ne:
-        t += wv[b, i, L.V_T]
+        t += wv[b, i, layout.V_T]
     if ti.static(closed) or i > 0:
         im = i - 1
         if ti.static(closed):
             if im < 0:
                 im += n
-        t += wv[b, im, L.V_T]
+        t += wv[b, im, layout.V_T]
     return t.normalized()
 
 
@@ -167,13 +167,13 @@ def node_tangent(wv: ti.template(), b, i, n, closed: ti.template()):
 def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.template(), feats: ti.template()):
     """M_i u: 1/μ_i (inertial: the acceleration of a force); overdamped, the
     resistive-force mobility (1/(ζ⊥μ_i))[u + (ζ⊥/ζ∥ − 1)(n·u)n], n the node tangent."""
-    r = u * inv_mass(par[b, L.P_IH], i, n, closed)
-    if ti.static(feats & L.F_OVERDAMPED):
-        r = r / par[b, L.P_ETA1]
-        if ti.static(feats & L.F_ANISO):
+    r = u * inv_mass(par[b, layout.P_IH], i, n, closed)
+    if ti.static(feats & layout.F_OVERDAMPED):
+        r = r / par[b, layout.P_ETA1]
+        if ti.static(feats & layout.F_ANISO):
             nt = node_tangent(wv, b, i, n, closed)
-            r += (1.0 / par[b, L.P_TRATIO] - 1.0) * nt.dot(r) * nt
-    if ti.static(feats & L.F_ENDS):
+            r += (1.0 / par[b, layout.P_TRATIO] - 1.0) * nt.dot(r) * nt
+    if ti.static(feats & layout.F_ENDS):
         r = r * free_factor(par, b, i, n, feats)
     return r
 
@@ -182,15 +182,15 @@ def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.templ
 def _row(wv: ti.template(), par: ti.template(), b, j, n, closed: ti.template(), feats: ti.template()):
     """(d_j, c_j) of the constraint matrix: t_j·(M_{j+1}(…) − M_j(…)) for edge j."""
     ne = n if ti.static(closed) else n - 1
-    t = wv[b, j, L.V_T]
+    t = wv[b, j, layout.V_T]
     k = _next(j, ne, closed)       # node j+1 (and edge j+1)
     d = -(t.dot(mobility(wv, par, b, j, n, t, closed, feats)) + t.dot(mobility(wv, par, b, k, n, t, closed, feats)))
     c = 0.0
     if ti.static(closed) or j < ne - 1:
-        c = t.dot(mobility(wv, par, b, k, n, wv[b, k, L.V_T], closed, feats))
-    if ti.static(feats & L.F_ENDS):
+        c = t.dot(mobility(wv, par, b, k, n, wv[b, k, layout.V_T], closed, feats))
+    if ti.static(feats & layout.F_ENDS):
         if is_held(par, b, j, n) and is_held(par, b, k, n):
-            d = -2.0 * par[b, L.P_IH]     # an edge inside a clamp: nothing moves it (row decoupled, T = rhs/d)
+            d = -2.0 * par[b, layout.P_IH]     # an edge inside a clamp: nothing moves it (row decoupled, T = rhs/d)
     return d, c
 
 
@@ -203,9 +203,9 @@ def row_t(wv: ti.template(), par: ti.template(), b, j, t, tk, n, closed: ti.temp
     c = 0.0
     if ti.static(closed) or j < ne - 1:
         c = t.dot(mobility(wv, par, b, k, n, tk, closed, feats))
-    if ti.static(feats & L.F_ENDS):
+    if ti.static(feats & layout.F_ENDS):
         if is_held(par, b, j, n) and is_held(par, b, k, n):
-            d = -2.0 * par[b, L.P_IH]
+            d = -2.0 * par[b, layout.P_IH]
     return d, c
 
 
@@ -222,10 +222,10 @@ def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, 
         for j in range(ne):
             d, c = _row(wv, par, b, j, n, closed, feats)
             im = 1.0 / (d - a * cp)
-            ws[b, j, L.S_TA] = a
-            ws[b, j, L.S_TIM] = im
+            ws[b, j, layout.S_TA] = a
+            ws[b, j, layout.S_TIM] = im
             cp = c * im
-            ws[b, j, L.S_CP] = cp
+            ws[b, j, layout.S_CP] = cp
             a = c                       # the matrix is symmetric: a_{j+1} = c_j
     else:
         d_last, c_last = _row(wv, par, b, ne - 1, n, closed, feats)      # a_0 = c_{n−1}
@@ -248,19 +248,19 @@ def factor_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, 
                 c = 0.0
                 u = c_last
             im = 1.0 / (d - aj * cp)
-            ws[b, j, L.S_TA] = aj
-            ws[b, j, L.S_TIM] = im
+            ws[b, j, layout.S_TA] = aj
+            ws[b, j, layout.S_TIM] = im
             cp = c * im
-            ws[b, j, L.S_CP] = cp
+            ws[b, j, layout.S_CP] = cp
             z = (u - aj * z) * im
-            ws[b, j, L.S_Z] = z
+            ws[b, j, layout.S_Z] = z
             a = c
         for k in range(1, ne):
             j = ne - 1 - k
-            z = ws[b, j, L.S_Z] - ws[b, j, L.S_CP] * z     # z_{j+1} carried in a register
-            ws[b, j, L.S_Z] = z
-        par[b, L.P_TA0G] = a0 / gam
-        par[b, L.P_TDEN] = 1.0 + ws[b, 0, L.S_Z] + a0 / gam * ws[b, ne - 1, L.S_Z]
+            z = ws[b, j, layout.S_Z] - ws[b, j, layout.S_CP] * z     # z_{j+1} carried in a register
+            ws[b, j, layout.S_Z] = z
+        par[b, layout.P_TA0G] = a0 / gam
+        par[b, layout.P_TDEN] = 1.0 + ws[b, 0, layout.S_Z] + a0 / gam * ws[b, ne - 1, layout.S_Z]
 
 
 @ti.func
@@ -275,18 +275,18 @@ def solve_lean(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(
     y = 0.0
     if ti.static(forward):
         for j in range(ne):
-            y = (ws[b, j, L.S_RHS] - ws[b, j, L.S_TA] * y) * ws[b, j, L.S_TIM]
-            ws[b, j, L.S_SOL] = y
+            y = (ws[b, j, layout.S_RHS] - ws[b, j, layout.S_TA] * y) * ws[b, j, layout.S_TIM]
+            ws[b, j, layout.S_SOL] = y
     else:
-        y = ws[b, ne - 1, L.S_SOL]
+        y = ws[b, ne - 1, layout.S_SOL]
     s = y                               # the back substitution carries T_{j+1} in a register
     for k in range(1, ne):
         j = ne - 1 - k
-        s = ws[b, j, L.S_SOL] - ws[b, j, L.S_CP] * s
-        ws[b, j, L.S_SOL] = s
+        s = ws[b, j, layout.S_SOL] - ws[b, j, layout.S_CP] * s
+        ws[b, j, layout.S_SOL] = s
     if ti.static(closed):
-        fac = (ws[b, 0, L.S_SOL] + par[b, L.P_TA0G] * ws[b, ne - 1, L.S_SOL]) / par[b, L.P_TDEN]
+        fac = (ws[b, 0, layout.S_SOL] + par[b, layout.P_TA0G] * ws[b, ne - 1, layout.S_SOL]) / par[b, layout.P_TDEN]
         if ti.static(correct):
             for j in range(ne):
-                ws[b, j, L.S_SOL] = ws[b, j, L.S_SOL] - fac * ws[b, j, L.S_Z]
+                ws[b, j, layout.S_SOL] = ws[b, j, layout.S_SOL] - fac * ws[b, j, layout.S_Z]
     return fac

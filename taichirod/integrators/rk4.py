@@ -22,8 +22,9 @@ turns imposed are exact; the rod time P_T is kept for it.
 
 import taichi as ti
 
-from .. import layout as L
-from .stage import INT2, SCA2, SCA3, VEC2, VEC3, evaluate_stage, load_stage, project_state
+from .. import layout
+from .arrays import INT2, SCA2, SCA3, VEC2, VEC3
+from .stage import evaluate_stage, load_stage, project_state, set_clamp_spin
 
 
 @ti.func
@@ -39,24 +40,18 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
     elif s == 3:
         c = 1.0
     first = s == 0
-    if ti.static(feats & L.F_ENDS):
+    if ti.static(feats & layout.F_ENDS):
         if first:
-            # a turning clamp: its mean spin over the step, (Θ(t + dt) − Θ(t))/dt with
-            # Θ(t) = rate·min(t, t_stop) (as the implicit integrator's `begin_attempt`)
             for b in range(b0, b1):
-                t = par[b, L.P_T]
-                for k in ti.static(range(2)):
-                    rate = par[b, L.P_DRATE0 + k]
-                    stop = par[b, L.P_DSTOP0 + k]
-                    par[b, L.P_DOM0 + k] = rate * (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, 1e-300)
+                set_clamp_spin(par, b, par[b, layout.P_T], dt)
     load_stage(x, v, omega, spin, wv, ws, b0, b1, n, c * dt, first)
     evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, feats)
     for b, i in ti.ndrange((b0, b1), n):
         keep = 0.0 if first else 1.0
-        wv[b, i, L.V_AX] = keep * wv[b, i, L.V_AX] + w * wv[b, i, L.V_KX]
-        wv[b, i, L.V_AV] = keep * wv[b, i, L.V_AV] + w * wv[b, i, L.V_KV]
-        ws[b, i, L.S_AW] = keep * ws[b, i, L.S_AW] + w * ws[b, i, L.S_KW]
-        ws[b, i, L.S_AM] = keep * ws[b, i, L.S_AM] + w * ws[b, i, L.S_KM]
+        wv[b, i, layout.V_AX] = keep * wv[b, i, layout.V_AX] + w * wv[b, i, layout.V_KX]
+        wv[b, i, layout.V_AV] = keep * wv[b, i, layout.V_AV] + w * wv[b, i, layout.V_KV]
+        ws[b, i, layout.S_AW] = keep * ws[b, i, layout.S_AW] + w * ws[b, i, layout.S_KW]
+        ws[b, i, layout.S_AM] = keep * ws[b, i, layout.S_AM] + w * ws[b, i, layout.S_KM]
 
 
 @ti.func
@@ -64,25 +59,25 @@ def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
                feats: ti.template() = 0):
     n = x.shape[1]
     for b, i in ti.ndrange((b0, b1), n):
-        x[b, i] += dt * wv[b, i, L.V_AX]
-        v[b, i] += dt * wv[b, i, L.V_AV]
-        omega[b, i] += dt * ws[b, i, L.S_AW]
-        spin[b, i] += dt * ws[b, i, L.S_AM]
+        x[b, i] += dt * wv[b, i, layout.V_AX]
+        v[b, i] += dt * wv[b, i, layout.V_AV]
+        omega[b, i] += dt * ws[b, i, layout.S_AW]
+        spin[b, i] += dt * ws[b, i, layout.S_AM]
     for b in range(b0, b1):
-        par[b, L.P_H] *= ti.exp(par[b, L.P_R] * dt)
-    if ti.static(feats & L.F_ENDS and not closed):
+        par[b, layout.P_H] *= ti.exp(par[b, layout.P_R] * dt)
+    if ti.static(feats & layout.F_ENDS and not closed):
         for b in range(b0, b1):
-            par[b, L.P_T] += dt
+            par[b, layout.P_T] += dt
             # the ends' twist as the step held it: ω0 + M/C at a free or pinned end, the clamp's spin
             # on a clamped or turned end's edge
-            if par[b, L.P_TWC0] > 0.0:
-                spin[b, 0] = par[b, L.P_DOM0]
+            if par[b, layout.P_TWC0] > 0.0:
+                spin[b, 0] = par[b, layout.P_DOM0]
             else:
-                omega[b, 0] = par[b, L.P_WEND0]
-            if par[b, L.P_TWC1] > 0.0:
-                spin[b, n - 2] = par[b, L.P_DOM1]
+                omega[b, 0] = par[b, layout.P_WEND0]
+            if par[b, layout.P_TWC1] > 0.0:
+                spin[b, n - 2] = par[b, layout.P_DOM1]
             else:
-                omega[b, n - 1] = par[b, L.P_WEND1]
+                omega[b, n - 1] = par[b, layout.P_WEND1]
     project_state(x, v, omega, wv, ws, par, b0, b1, n, closed, feats)
 
 
