@@ -35,22 +35,21 @@ V_G0 = 7     # ∂E/∂e_{i-1} at vertex i
 V_G1 = 8     # ∂E/∂e_i at vertex i
 V_DE = 9     # total ∂E/∂e_j (edges)
 V_Q = 10     # non-tension node force q_i (nodes)
-V_KB = 11    # curvature binormal κb_i (vertices)
-V_FC = 12    # contact force (nodes)
+V_FC = 11    # contact force (nodes)
 # implicit (IMEX) integrator, nodes
-V_E1 = 13    # explicit velocity rate E_v(yₙ)
-V_V2 = 14    # stage-2 velocity (projected)
-V_B = 15     # right-hand side → solution of the banded velocity solve
-V_D2 = 16    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
-V_KX2 = 17   # linear bending acceleration (A/h³)DᵀD x / μ
-V_T0 = 18    # unit tangent at the attempt's start yₙ (edges; implicit: the geometric twist)
-V_F = 19     # total node force q + tension forces (F_ENDS: the reactions of held nodes)
+V_E1 = 12    # explicit velocity rate E_v(yₙ)
+V_V2 = 13    # stage-2 velocity (projected)
+V_B = 14     # right-hand side → solution of the banded velocity solve
+V_D2 = 15    # second differences x_{i−1} − 2x_i + x_{i+1} (vertices)
+V_KX2 = 16   # linear bending acceleration (A/h³)DᵀD x / μ
+V_T0 = 17    # unit tangent at the attempt's start yₙ (edges; implicit: the geometric twist)
+V_F = 18     # total node force q + tension forces (F_ENDS: the reactions of held nodes)
 # thermal noise (F_THERMAL)
-V_NZ = 20    # the step's random force on each node (isotropic part; nodes)
-V_FXE = 21   # ∂U_F/∂e_j of the Fixman potential (edges)
-V_D0 = 22    # canonical director of V_T0 (edges)
-V_DN = 23    # V_D0 parallel-transported to the stage's tangent V_T (edges)
-NV = 24
+V_NZ = 19    # the step's random force on each node (isotropic part; nodes)
+V_FXE = 20   # ∂U_F/∂e_j of the Fixman potential (edges)
+V_D0 = 21    # canonical director of V_T0 (edges)
+V_DN = 22    # V_D0 parallel-transported to the stage's tangent V_T (edges)
+NV = 23
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)

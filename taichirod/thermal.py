@@ -100,10 +100,78 @@ def draw_noise(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1,
 
 
 @ti.func
-def _c(wv: ti.template(), b, v, n, closed: ti.template()):
+def _tangent_cosine(wv: ti.template(), b, v, n, closed: ti.template()):
     """c_v = t_{v−1}·t_v at vertex v."""
     vm = wrap(v - 1, n, closed)
     return wv[b, vm, layout.V_T].dot(wv[b, v, layout.V_T])
+
+
+@ti.func
+def _gram_coupling(wv: ti.template(), par: ti.template(), b, v, n, closed: ti.template(), feats: ti.template()):
+    """G_{v−1,v} = −iw_v c_v: the constraint Gram matrix's coupling of the edges at vertex v."""
+    return -inv_mass_held(par, b, v, n, closed, feats) * _tangent_cosine(wv, b, v, n, closed)
+
+
+@ti.func
+def _fixman_cyclic(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n, closed: ti.template(),
+                   feats: ti.template()):
+    """A closed rod's (G⁻¹) at its vertices into S_FW from T⁻¹'s (S_FW) and the
+    pivots (S_FA) of `_fixman_weights`: the Woodbury correction of G's corners."""
+    ne = n
+    # Woodbury: G = T + U C Uᵀ, U = [e_0, e_m], C = β[[0,1],[1,0]], β = G_{m,0} = −iw_0 c_0;
+    # G⁻¹ = T⁻¹ − W C S⁻¹ Wᵀ with W = [p, q] = T⁻¹U and S = I + UᵀW C
+    m = ne - 1
+    beta = _gram_coupling(wv, par, b, 0, n, closed, feats)
+    for rhs in ti.static(range(2)):
+        slot = layout.S_FP if rhs == 0 else layout.S_FQ
+        # forward (pivots d_j in S_FA), then back substitution
+        for j in range(ne):
+            r = 0.0
+            if (rhs == 0 and j == 0) or (rhs == 1 and j == m):
+                r = 1.0
+            if j > 0:
+                bm = _gram_coupling(wv, par, b, j, n, closed, feats)
+                r -= bm / ws[b, j - 1, layout.S_FA] * ws[b, j - 1, slot]
+            ws[b, j, slot] = r
+        ws[b, m, slot] = ws[b, m, slot] / ws[b, m, layout.S_FA]
+        for k in range(1, ne):
+            j = m - k
+            bj = _gram_coupling(wv, par, b, j + 1, n, closed, feats)
+            ws[b, j, slot] = (ws[b, j, slot] - bj * ws[b, j + 1, slot]) / ws[b, j, layout.S_FA]
+    p0 = ws[b, 0, layout.S_FP]
+    pm = ws[b, m, layout.S_FP]
+    q0 = ws[b, 0, layout.S_FQ]
+    qm = ws[b, m, layout.S_FQ]
+    s00 = 1.0 + beta * q0
+    s01 = beta * p0
+    s10 = beta * qm
+    s11 = 1.0 + beta * pm
+    det = s00 * s11 - s01 * s10
+    # K = C S⁻¹
+    i00 = s11 / det
+    i01 = -s01 / det
+    i10 = -s10 / det
+    i11 = s00 / det
+    k00 = beta * i10
+    k01 = beta * i11
+    k10 = beta * i00
+    k11 = beta * i01
+    for j in range(ne):
+        jp = j + 1
+        tinv = 0.0
+        if jp == n:
+            jp = 0
+            tinv = pm          # (T⁻¹)_{m,0}
+        else:
+            tinv = ws[b, jp, layout.S_FW]
+        pa = ws[b, j, layout.S_FP]
+        qa = ws[b, j, layout.S_FQ]
+        pb = ws[b, jp, layout.S_FP]
+        qb = ws[b, jp, layout.S_FQ]
+        corr = pa * (k00 * pb + k01 * qb) + qa * (k10 * pb + k11 * qb)
+        ws[b, jp, layout.S_FA] = tinv - corr      # pivots no longer needed: (G⁻¹) at vertex jp
+    for v in range(n):
+        ws[b, v, layout.S_FW] = ws[b, v, layout.S_FA]
 
 
 @ti.func
@@ -118,7 +186,7 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
         a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
         d = a
         if j > 0:
-            bm = -inv_mass_held(par, b, j, n, closed, feats) * _c(wv, b, j, n, closed)
+            bm = _gram_coupling(wv, par, b, j, n, closed, feats)
             d = a - bm * bm / ws[b, j - 1, layout.S_FA]
         ws[b, j, layout.S_FA] = d
     for k in range(ne):
@@ -127,70 +195,17 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
         a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
         e = a
         if j < ne - 1:
-            bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
+            bj = _gram_coupling(wv, par, b, j + 1, n, closed, feats)
             e = a - bj * bj / ws[b, j + 1, layout.S_FB]
         ws[b, j, layout.S_FB] = e
     for v in range(n):
         ws[b, v, layout.S_FW] = 0.0
     for j in range(ne - 1):     # (T⁻¹)_{j,j+1}, the edges at vertex j+1
-        bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
+        bj = _gram_coupling(wv, par, b, j + 1, n, closed, feats)
         ginv = -bj / (ws[b, j, layout.S_FA] * ws[b, j + 1, layout.S_FB] - bj * bj)
         ws[b, j + 1, layout.S_FW] = ginv
     if ti.static(closed):
-        # Woodbury: G = T + U C Uᵀ, U = [e_0, e_m], C = β[[0,1],[1,0]], β = G_{m,0} = −iw_0 c_0;
-        # G⁻¹ = T⁻¹ − W C S⁻¹ Wᵀ with W = [p, q] = T⁻¹U and S = I + UᵀW C
-        m = ne - 1
-        beta = -inv_mass_held(par, b, 0, n, closed, feats) * _c(wv, b, 0, n, closed)
-        for rhs in ti.static(range(2)):
-            slot = layout.S_FP if rhs == 0 else layout.S_FQ
-            # forward (pivots d_j in S_FA), then back substitution
-            for j in range(ne):
-                r = 0.0
-                if (rhs == 0 and j == 0) or (rhs == 1 and j == m):
-                    r = 1.0
-                if j > 0:
-                    bm = -inv_mass_held(par, b, j, n, closed, feats) * _c(wv, b, j, n, closed)
-                    r -= bm / ws[b, j - 1, layout.S_FA] * ws[b, j - 1, slot]
-                ws[b, j, slot] = r
-            ws[b, m, slot] = ws[b, m, slot] / ws[b, m, layout.S_FA]
-            for k in range(1, ne):
-                j = m - k
-                bj = -inv_mass_held(par, b, j + 1, n, closed, feats) * _c(wv, b, j + 1, n, closed)
-                ws[b, j, slot] = (ws[b, j, slot] - bj * ws[b, j + 1, slot]) / ws[b, j, layout.S_FA]
-        p0 = ws[b, 0, layout.S_FP]
-        pm = ws[b, m, layout.S_FP]
-        q0 = ws[b, 0, layout.S_FQ]
-        qm = ws[b, m, layout.S_FQ]
-        s00 = 1.0 + beta * q0
-        s01 = beta * p0
-        s10 = beta * qm
-        s11 = 1.0 + beta * pm
-        det = s00 * s11 - s01 * s10
-        # K = C S⁻¹
-        i00 = s11 / det
-        i01 = -s01 / det
-        i10 = -s10 / det
-        i11 = s00 / det
-        k00 = beta * i10
-        k01 = beta * i11
-        k10 = beta * i00
-        k11 = beta * i01
-        for j in range(ne):
-            jp = j + 1
-            tinv = 0.0
-            if jp == n:
-                jp = 0
-                tinv = pm          # (T⁻¹)_{m,0}
-            else:
-                tinv = ws[b, jp, layout.S_FW]
-            pa = ws[b, j, layout.S_FP]
-            qa = ws[b, j, layout.S_FQ]
-            pb = ws[b, jp, layout.S_FP]
-            qb = ws[b, jp, layout.S_FQ]
-            corr = pa * (k00 * pb + k01 * qb) + qa * (k10 * pb + k11 * qb)
-            ws[b, jp, layout.S_FA] = tinv - corr      # pivots no longer needed: (G⁻¹) at vertex jp
-        for v in range(n):
-            ws[b, v, layout.S_FW] = ws[b, v, layout.S_FA]
+        _fixman_cyclic(wv, ws, par, b, n, closed, feats)
     for v in range(n):
         ws[b, v, layout.S_FW] = -kt * inv_mass_held(par, b, v, n, closed, feats) * ws[b, v, layout.S_FW] * par[b, layout.P_FIXMAN]
 

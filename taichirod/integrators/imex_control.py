@@ -23,6 +23,10 @@ SAFETY_OD = 0.4
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
 CEIL_DROP = 0.7            # an energy rise drops the learned step ceiling to 0.7× the step
 CEIL_RELAX = 1.03           # per accepted step: back to a dropped ceiling in ≈ 12 steps
+TINY = 1e-300               # keeps a division by a vanishing rate (or an equality of energies) finite
+STEP_SLACK = 1e-9           # a step on a rung, or a remainder of one step, up to round-off counts as one
+ERR_NEGLIGIBLE = 1e-30      # an error estimate below this grows the step at the most (GROW_MAX)
+ERR_HUGE = 1e30             # above this (or NaN) the step shrinks at the most (SHRINK_MIN)
 
 
 @ti.func
@@ -89,12 +93,12 @@ def stability_step(x: ti.template(), omega: ti.template(), par: ti.template(), b
             count += 1
     w2 /= ti.max(count, 1)
     k2 /= ti.max(count, 1)
-    dt = 1.0 / ti.max(gam * ti.sqrt(w2) / C_TWIST, k2 / (C_CURV * ti.sqrt(gam)) + 1e-300)
+    dt = 1.0 / ti.max(gam * ti.sqrt(w2) / C_TWIST, k2 / (C_CURV * ti.sqrt(gam)) + TINY)
     if ti.static(feats & layout.F_OVERDAMPED):
         # overdamped, measured on uniform rings (README): curvature dt ≈ 0.01·ζ⊥Γ/κ⁴, twist–bending
         # coupling dt ≈ 0.002·ζ⊥/(Γ|ω − ω0|)²; their rates add
         rate = k2 * k2 / (C_CURV_OD * par[b, layout.P_ETA1] * gam) + gam * gam * w2 / (C_TWIST_OD * par[b, layout.P_ETA1])
-        dt = SAFETY_OD / (rate + 1e-300)
+        dt = SAFETY_OD / (rate + TINY)
     return dt
 
 
@@ -120,12 +124,12 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
             if par[b, layout.P_ECHECK] == 0.0:      # no energy check: hold the step below the measured limits
                 dt = ti.min(dt, stability_step(x, omega, par, b, n, closed, feats))
             # down to the ladder dt_max·2^(−k/LADDER): the factorisations are reused while the rung stays
-            rung = ti.ceil(LADDER * ti.log(par[b, layout.P_DT_MAX] / dt) / ti.log(2.0) - 1e-9)
+            rung = ti.ceil(LADDER * ti.log(par[b, layout.P_DT_MAX] / dt) / ti.log(2.0) - STEP_SLACK)
             dt = par[b, layout.P_DT_MAX] * ti.exp(-ti.max(rung, 0.0) * ti.log(2.0) / LADDER)
         if rem > 0.0:
             par[b, layout.P_DT_USE] = dt
         clip = 0.0
-        if rem <= dt * (1.0 + 1e-9):
+        if rem <= dt * (1.0 + STEP_SLACK):
             dt = rem
             clip = 1.0
         elif adaptive and rem < 2.0 * dt:
@@ -249,7 +253,7 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                 # a rise beyond round-off, or beyond rtol × what the last step dissipated (the
                 # scheme is not exactly energy-monotone while the rod moves fast)
                 allow = par[b, layout.P_ERISE] * ti.abs(e0) + par[b, layout.P_RTOL] * par[b, layout.P_EDROP]
-                rise = not (par[b, layout.P_E1] <= e0 + allow + 1e-300)
+                rise = not (par[b, layout.P_E1] <= e0 + allow + TINY)
             if rise:
                 ok = False
                 par[b, layout.P_DT_CEIL] = CEIL_DROP * dt
@@ -257,9 +261,9 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                 ok = True
             par[b, layout.P_ACCEPT] = 1.0 if ok else 0.0
             fac = SHRINK_MIN                     # a NaN or huge error: shrink hard
-            if err <= 1e-30:
+            if err <= ERR_NEGLIGIBLE:
                 fac = GROW_MAX
-            elif err <= 1e30:
+            elif err <= ERR_HUGE:
                 fac = SAFETY / ti.sqrt(err)
             if ok:
                 if par[b, layout.P_CLIP] > 0.0:

@@ -109,12 +109,19 @@ def _factor(ws: ti.template(), par: ti.template(), b, n, closed: ti.template(), 
 
 
 @ti.func
+def _stale_factors(par: ti.template(), b, feats: ti.template()):
+    """(τ, h, whether rod b's factorisations are of another τ or h)."""
+    tau = stage_tau(par, b, feats)
+    h = par[b, layout.P_H]
+    return tau, h, tau != par[b, layout.P_FAC_TAU] or h != par[b, layout.P_FAC_H]
+
+
+@ti.func
 def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(), feats: ti.template()):
     """Factor both implicit matrices of every rod whose (τ, h) changed."""
     for b, i in ti.ndrange((b0, b1), n):
-        tau = stage_tau(par, b, feats)
-        h = par[b, layout.P_H]
-        if tau != par[b, layout.P_FAC_TAU] or h != par[b, layout.P_FAC_H]:
+        tau, h, stale = _stale_factors(par, b, feats)
+        if stale:
             a, beta = _motion_coeffs(par, b, tau, h, feats)
             # velocity system (1 + τη1)M + τ²(A/h³)DᵀD: Σ_v D_vi D_vj over the vertices v
             vm = ti.cast(valid_vertex(i - 1, n, closed), ti.f64)
@@ -131,15 +138,13 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
                 if is_held(par, b, i, n) or (i + 2 < n and is_held(par, b, i + 2, n)):
                     ws[b, i, layout.S_BC] = 0.0
     for b in range(b0, b1):
-        tau = stage_tau(par, b, feats)
-        h = par[b, layout.P_H]
-        if tau != par[b, layout.P_FAC_TAU] or h != par[b, layout.P_FAC_H]:
+        tau, h, stale = _stale_factors(par, b, feats)
+        if stale:
             _, beta = _motion_coeffs(par, b, tau, h, feats)
             _factor(ws, par, b, n, closed, layout.S_XD, layout.S_XL1, layout.S_XL2, layout.S_XZ, layout.P_XC, -4.0 * beta, beta, beta)
     for b, i in ti.ndrange((b0, b1), n):
-        tau = stage_tau(par, b, feats)
-        h = par[b, layout.P_H]
-        if tau != par[b, layout.P_FAC_TAU] or h != par[b, layout.P_FAC_H]:
+        tau, h, stale = _stale_factors(par, b, feats)
+        if stale:
             c, _ = _twist_coeffs(par, b, tau, h, feats)
             held = False
             if ti.static(not closed):
@@ -161,9 +166,8 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
             ws[b, i, layout.S_BB] = off
             ws[b, i, layout.S_BC] = 0.0
     for b in range(b0, b1):
-        tau = stage_tau(par, b, feats)
-        h = par[b, layout.P_H]
-        if tau != par[b, layout.P_FAC_TAU] or h != par[b, layout.P_FAC_H]:
+        tau, h, stale = _stale_factors(par, b, feats)
+        if stale:
             c, _ = _twist_coeffs(par, b, tau, h, feats)
             _factor(ws, par, b, n, closed, layout.S_WD, layout.S_WL1, layout.S_WL2, layout.S_WZ, layout.P_WC, -c, 0.0, 0.0)
             par[b, layout.P_FAC_TAU] = tau

@@ -29,6 +29,8 @@ from ..grid import node_mass
 from ..tridiagonal import constraint_force, factor_lean, free_factor, node_tangent, solve_lean, solve_rod
 from .arrays import INT2, SCA2, SCA3, VEC2, VEC3
 
+TINY_STEP = 1e-300     # a step of length 0 divides by this instead (its clamp spin is then 0)
+
 
 @ti.func
 def stage_h(par: ti.template(), b, cdt):
@@ -73,7 +75,7 @@ def set_clamp_spin(par: ti.template(), b, t, dt):
     for k in ti.static(range(2)):
         rate = par[b, layout.P_DRATE0 + k]
         stop = par[b, layout.P_DSTOP0 + k]
-        par[b, layout.P_DOM0 + k] = rate * (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, 1e-300)
+        par[b, layout.P_DOM0 + k] = rate * (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, TINY_STEP)
 
 
 @ti.func
@@ -157,7 +159,6 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
             de0 = wv[b, i, layout.V_VS] - wv[b, im, layout.V_VS]
             de1 = wv[b, ip, layout.V_VS] - wv[b, i, layout.V_VS]
             geo = geometric_twist_rate(kb, e0, e1, de0, de1, h)
-        wv[b, i, layout.V_KB] = kb
         wv[b, i, layout.V_G0] = g0
         wv[b, i, layout.V_G1] = g1
         ws[b, i, layout.S_GEO] = geo

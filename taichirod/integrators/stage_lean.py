@@ -187,7 +187,12 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
     carried in registers (V_G0, V_G1 not stored). A closed rod forms edges
     n−2, n−1, 0, 1, vertex n−1 (node 0 needs its G1) and matrix rows n−1 and
     0 first; the rows and right-hand sides that wrap round come after the
-    loop. P_IH must be set."""
+    loop. P_IH must be set.
+
+    One function of ~120 lines on purpose: the sweep's state (the edges,
+    gradients, forces and the factorisation's recurrences above) lives in
+    registers carried from one iteration to the next; split into functions
+    it would go through the work arrays, which is what this sweep avoids."""
     ne = n if ti.static(closed) else n - 1
     zero = ti.Vector([0.0, 0.0, 0.0])
     pp1 = zero                   # G1 of vertex i−2
