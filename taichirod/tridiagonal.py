@@ -180,9 +180,20 @@ def mobility(wv: ti.template(), par: ti.template(), b, i, n, u, closed: ti.templ
 
 @ti.func
 def _row(wv: ti.template(), par: ti.template(), b, j, n, closed: ti.template(), feats: ti.template()):
-    """(d_j, c_j) of the constraint matrix: t_j·(M_{j+1}(…) − M_j(…)) for edge j."""
+    """(d_j, c_j) of the constraint matrix: t_j·(M_{j+1}(…) − M_j(…)) for edge j.
+    (`row_t` with the tangents loaded here; written out, not a call of it: the
+    call compiles to other multiply-adds and changes the last bits of a run.)"""
     ne = n if ti.static(closed) else n - 1
-    return row_t(wv, par, b, j, wv[b, j, layout.V_T], wv[b, _next(j, ne, closed), layout.V_T], n, closed, feats)
+    t = wv[b, j, layout.V_T]
+    k = _next(j, ne, closed)       # node j+1 (and edge j+1)
+    d = -(t.dot(mobility(wv, par, b, j, n, t, closed, feats)) + t.dot(mobility(wv, par, b, k, n, t, closed, feats)))
+    c = 0.0
+    if ti.static(closed) or j < ne - 1:
+        c = t.dot(mobility(wv, par, b, k, n, wv[b, k, layout.V_T], closed, feats))
+    if ti.static(feats & layout.F_ENDS):
+        if is_held(par, b, j, n) and is_held(par, b, k, n):
+            d = -2.0 * par[b, layout.P_IH]     # an edge inside a clamp: nothing moves it (row decoupled, T = rhs/d)
+    return d, c
 
 
 @ti.func
