@@ -59,7 +59,7 @@ def main():
     h = sc.h
     a_bend = 1.0 / sc.material.gamma
     explicit_bend = 2.78 * sc.drag.eta1 * h ** 4 / (16.0 * a_bend)
-    from taichirod.scene import contact_frequency
+    from taichirod.integrators.step_size import contact_frequency
 
     w = contact_frequency(sc)
     explicit_contact = sc.drag.eta1 / (w * w) if w > 0 else math.inf

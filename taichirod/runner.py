@@ -41,7 +41,7 @@ from .errors import BlowUpError, SceneError, UserError
 from .health import (CONTACT_SHARE, EDGE_ERROR_LIMIT, ENERGY_GROWTH_LIMIT, GROWING_ENERGY_LIMIT,  # noqa: F401
                      GROWTH_STEP_LIMIT, THERMAL_ENERGY_CAP, check_health, energy_limit, likely_cause,
                      next_energy_reference)
-from .integrators.step_size import DT_FLOOR_PER_FRAME, contact_dt_limit, stable_dt_estimate  # noqa: F401
+from .integrators.step_size import contact_dt_limit, min_step, stable_dt_estimate  # noqa: F401
 from .locks import LOCK_NAME, FolderLock
 from .output import OutputWriter, read_diagnostics
 from .scene import AUTO, Scene, scene_from_toml
@@ -291,7 +291,7 @@ def _advance(sim, t_target: float, chunk: int, scene: Scene, contact: bool, fail
         fail(sim.t, f"the integration failed ({type(exc).__name__}: {exc}); "
                     f"{likely_cause(scene, sim.dt, None, contact)}")
     if sim.failed:
-        fail(sim.t, f"the adaptive step fell below {DT_FLOOR_PER_FRAME * scene.run.output_interval:.3g} "
+        fail(sim.t, f"the adaptive step fell below {min_step(scene):.3g} "
                     f"(rejected {sim.rejected} attempts); {likely_cause(scene, sim.dt, None, contact)}")
     return _next_chunk(chunk, time.perf_counter() - wall)
 

@@ -26,7 +26,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from taichirod.cli import main
-from taichirod.scene import SCHEMA, scene_from_dict, stable_dt_estimate
+from taichirod.integrators.step_size import stable_dt_estimate
+from taichirod.scene import SCHEMA, scene_from_dict
 
 CHECK_EXAMPLES = int(os.environ.get("TAICHIROD_FUZZ_CHECK", 2000))
 RUN_EXAMPLES = int(os.environ.get("TAICHIROD_FUZZ_RUN", 300))

@@ -58,14 +58,6 @@ LAZY_IMPORTS = {
     "dask": set(),
 }
 
-# TEMPORARY: function-local imports of own modules in the engine's files (not owned by this
-# branch's work); the engine's branch removes them. (importing module, imported module)
-ENGINE_LOCAL_IMPORTS = {
-    ("contact", "runtime"),
-    ("runtime", "errors"),
-    ("simulation", "errors"),
-    ("simulation", "scene"),
-}
 
 # Imports against the map, each with its reason; (importing module, imported module)
 UPWARD_ALLOWED: set = set()
@@ -158,10 +150,8 @@ def test_every_module_has_a_layer():
 def test_no_function_local_imports_of_own_modules():
     local = sorted((m, t, line) for m, (own, _) in GRAPH.items() for t, line, is_local in own if is_local)
     unexpected = [f"taichirod/{MODULES[m].relative_to(ROOT)}:{line} imports taichirod.{t} inside a function"
-                  for m, t, line in local if (m, t) not in ENGINE_LOCAL_IMPORTS]
+                  for m, t, line in local]
     assert not unexpected, "\n".join(unexpected)
-    stale = ENGINE_LOCAL_IMPORTS - {(m, t) for m, t, _ in local}
-    assert not stale, f"remove from ENGINE_LOCAL_IMPORTS (gone): {sorted(stale)}"
 
 
 def test_lazy_third_party_imports_one_place_each():

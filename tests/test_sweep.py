@@ -544,7 +544,7 @@ def test_a_blown_up_case_is_recorded_and_the_others_finish(tmp_path):
     # start as one Ensemble; the blow-up ends the batch and each case goes on alone from its
     # last checkpoint: the blown-up case stops as its own run stops, the other completes.
     scene = write_ring(tmp_path, nodes=16, t_end=2.0, interval=0.25, ck=1)
-    from taichirod.scene import stable_dt_estimate
+    from taichirod.integrators.step_size import stable_dt_estimate
 
     dt = 3.5 * stable_dt_estimate(tr.load_scene(scene, {"run.integrator": "rk4", "material.gamma": 0.25}))
     sets = {"run.integrator": "rk4", "run.dt": dt, "run.allow_unstable_dt": True}

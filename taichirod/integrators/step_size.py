@@ -1,8 +1,10 @@
-"""The step-size policy: the stability limits and estimates that choose and bound a step.
+"""The step-size policy of the integrators: the fixed step RK4 takes (and
+the first one the adaptive implicit step tries), the stability limits of a
+scene's explicit terms, the adaptive step's ceiling and floor.
 
-Pure arithmetic on a scene's values (no Taichi): `scene` validates a hand-set run.dt against
-`stability_limit`, the runner and `taichirod check` report them, the simulation steps with them.
-"""
+Pure arithmetic on a scene's values (no Taichi): `scene` validates a hand-set
+run.dt against `stability_limit`, the runner and `taichirod check` report
+them, the simulation steps with them (layer 1 of docs/architecture.md)."""
 
 from __future__ import annotations
 
@@ -16,14 +18,42 @@ if TYPE_CHECKING:
 
 IMPLICIT_CONTACT_SAFETY = 0.7      # implicit step with explicit contact: dt ≤ 0.7/ω_c
 OVERDAMPED_CONTACT_SAFETY = 1.0    # overdamped: dt ≤ 1.0·ζ⊥/ω_c²
-DT_FLOOR_PER_FRAME = 1e-12         # the adaptive step's floor, relative to the output interval
+# The adaptive step's floor, per output interval: a step 10¹² times below the
+# output interval makes no progress (the state blew up): the run fails there.
+MIN_STEP_FRACTION = 1e-12
+FIRST_STEP_FRACTION = 0.01     # the first adaptive step, per output interval (the error control grows it)
+WHOLE_STEPS_SLACK = 1e-9       # an output interval that is a whole number of steps up to round-off stays one
+
+
+def min_step(scene: Scene) -> float:
+    """The adaptive implicit step's floor: below it the run has failed."""
+    return MIN_STEP_FRACTION * scene.run.output_interval
+
+
+def resolve_dt(scene: Scene) -> float:
+    """The fixed step: scene.run.dt, or (RK4) the stability estimate, shrunk so
+    that the output interval is a whole number of steps. For the adaptive
+    implicit integrator (dt = "auto") this is the first step it tries."""
+    if scene.run.dt == AUTO:
+        if scene.run.integrator == "implicit":
+            return min(implicit_dt_max(scene), FIRST_STEP_FRACTION * scene.run.output_interval)
+        dt = stable_dt_estimate(scene)
+    else:
+        dt = float(scene.run.dt)
+    per = max(1, math.ceil(scene.run.output_interval / dt - WHOLE_STEPS_SLACK))
+    return scene.run.output_interval / per
+
+
+def adaptive(scene: Scene) -> bool:
+    """Whether the scene's step is error-controlled (implicit, run.dt = "auto")."""
+    return scene.run.integrator == "implicit" and scene.run.dt == AUTO
 
 
 def stability_limit(scene: Scene) -> float:
     """The largest hand-set step accepted. RK4: 2.4× the default 'auto' step
     (bending: 0.6·h²√Γ; RK4 was seen to blow up at ≈ 0.7·h²√Γ). Implicit: the
     explicit contact's limit (none without contact; the other explicit terms
-    depend on the state, see `integrators.imex.stability_step`)."""
+    depend on the state, see `integrators.imex_control.stability_step`)."""
     if scene.run.integrator == "rk4":
         return 2.4 * stable_dt_estimate(scene, safety=0.25)
     return 2.0 * contact_dt_limit(scene)

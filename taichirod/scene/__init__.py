@@ -10,18 +10,13 @@ The rooms: `schema` (the keys), `model` (`Scene`, `Section` and the values deriv
 and `toml` (the TOML writer and the override-value reader).
 """
 
-from ..integrators.step_size import (  # noqa: F401 - TEMPORARY re-export, see below
-    contact_dt_limit, contact_frequency, implicit_dt_max, stability_limit, stable_dt_estimate)
 from .load import apply_overrides, load_scene, parse_overrides, scene_from_toml
 from .model import Scene, Section, drive, turned
 from .schema import AUTO, IMPLICIT_MIN_CLOSED_NODES, SCHEMA, Key
 from .toml import parse_value, toml_key, toml_value
 from .validate import scene_from_dict
 
-# The step-size policy lives in `taichirod.integrators.step_size`. The re-export above keeps
-# `from taichirod.scene import stable_dt_estimate` working for the engine's simulation.py on this
-# branch and for tests/test_cli.py, tests/test_sweep.py and benchmarks/bench_dna.py; it goes when
-# they import from integrators.step_size (tests/test_layers.py lists it as a temporary exception).
+# The step-size policy (stability limits, the fixed step) lives in `taichirod.integrators.step_size`.
 
 __all__ = ["AUTO", "IMPLICIT_MIN_CLOSED_NODES", "SCHEMA", "Key", "Scene", "Section", "apply_overrides", "drive",
            "load_scene", "parse_overrides", "parse_value", "scene_from_dict", "scene_from_toml", "toml_key", "toml_value", "turned"]
