@@ -28,7 +28,9 @@ LAYERS = {
     "units": 1, "chain": 1, "scene": 1,
     # 2 model
     "initial": 2, "elastic": 2, "tridiagonal": 2, "banded": 2, "contact": 2, "thermal": 2, "writhe": 2,
-    "diagnostics": 2, "shapes": 2,
+    "diagnostics": 2, "shapes": 2, "regrid": 2,
+    # the per-rod parameter rows the kernels read (from scenes and the step-size policy)
+    "batch": 2,
     # 3 integrators (their step-size policy is arithmetic on scene values, layer 1: validation
     # asks it whether a hand-set run.dt is stable)
     "integrators": 3, "integrators.step_size": 1,

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import diagnostics, layout
 from ..errors import SceneError
-from ..integrators import stage
+from ..integrators import stage, stage_lean
 from ..runtime import lean_compile
 from ..scene import Scene, scene_from_dict
 from ..simulation import Ensemble
@@ -159,7 +159,7 @@ class _Rhs:
             e.v.fill(0.0)
             e.spin.fill(0.0)
             with lean_compile():
-                stage.evaluate_overdamped(*args)
+                stage_lean.evaluate_overdamped(*args)
             xd = e.v.to_numpy()
             wd = e.ws.to_numpy()[:, :, layout.S_KW] + geometric_rate(x, xd, self.h, self.closed)
             return np.concatenate([xd.reshape(self.B, -1), wd], axis=1)[:k]
