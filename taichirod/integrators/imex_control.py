@@ -22,7 +22,8 @@ C_CURV_OD = 0.01
 SAFETY_OD = 0.4
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
 CEIL_DROP = 0.7            # an energy rise drops the learned step ceiling to 0.7× the step
-CEIL_RELAX = 1.03           # per accepted step: back to a dropped ceiling in ≈ 12 steps
+CEIL_RELAX = 1.003          # per accepted step (1.03 recovers from a start transient 6× sooner at N = 8192, but its
+                            # rejections near the limit bias the overdamped growth rates: test_overdamped)
 TINY = 1e-300               # keeps a division by a vanishing rate (or an equality of energies) finite
 STEP_SLACK = 1e-9           # a step on a rung, or a remainder of one step, up to round-off counts as one
 ERR_NEGLIGIBLE = 1e-30      # an error estimate below this grows the step at the most (GROW_MAX)
