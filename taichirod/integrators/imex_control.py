@@ -278,7 +278,11 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                     par[b, layout.P_DT_CEIL] = ti.min(par[b, layout.P_DT_CEIL] * CEIL_RELAX, par[b, layout.P_DT_MAX])
                     new = dt * ti.min(ti.max(fac, SHRINK_MIN), GROW_MAX)
                     if par[b, layout.P_CLIP] > 0.0:
-                        new = ti.max(new, par[b, layout.P_DT])    # a shortened last step says nothing against the step
+                        # a step shortened to land on a target says nothing against the proposal, and
+                        # its error tells what step it allows: the proposal carries on from there (at
+                        # most GROW_MAX× itself), so that frames do not cap the step
+                        prop = par[b, layout.P_DT]
+                        new = ti.max(ti.min(dt * ti.max(fac, SHRINK_MIN), GROW_MAX * prop), prop)
                     par[b, layout.P_DT] = ti.min(new, par[b, layout.P_DT_MAX])
             else:
                 par[b, layout.P_H] = par[b, layout.P_H0]
