@@ -1,4 +1,4 @@
-"""Equilibrium statistics of thermal runs (issue 12), from a run's output folder alone.
+"""Equilibrium statistics of thermal runs, from a run's output folder alone.
 
 Everything here is numpy (f64); the references are exact for the discrete chain the
 integrators sample, not only for its continuum limit.

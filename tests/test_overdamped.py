@@ -1,4 +1,4 @@
-"""Rods in water (issue 10): the overdamped model, resistive-force drag, body
+"""Rods in water: the overdamped model, resistive-force drag, body
 forces and physical units. Tolerances are stated; the numbers measured are in
 the README (section "Rods in water")."""
 

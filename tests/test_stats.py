@@ -1,4 +1,4 @@
-"""`taichirod.stats` (equilibrium statistics of thermal runs, issue 12) and `taichirod plot --stats`.
+"""`taichirod.stats` (equilibrium statistics of thermal runs) and `taichirod plot --stats`.
 
 No Taichi run: every check uses a synthetic chain with a known answer. The exact discrete chain
 (stiff ensemble) is sampled here independently of the library: joint angles by inverse CDF of
