@@ -421,3 +421,26 @@ def plot_spectrum(result, path) -> Path:
     ax.legend(fontsize=8, loc="lower left")
     return _save(fig, path, 120)
 
+
+def plot_stability_diagram(rows, key: str, path) -> Path:
+    """`taichirod modes --vary`: the leading growth rate (and its frequency, on
+    a second axis) against the varied key's value from `modes.vary`'s rows,
+    the stable and unstable values marked apart; written atomically to `path` (PNG)."""
+    v = np.array([r["value"] for r in rows])
+    g = np.array([r["growth_rate"] for r in rows])
+    f = np.abs(np.array([r["frequency"] for r in rows]))
+    fig = _figure(6.0, 4.5)
+    ax = fig.add_subplot()
+    ax.plot(v, g, c="tab:blue", lw=1.2, label="leading growth rate Re λ")
+    ax.scatter(v[g <= 0], g[g <= 0], s=18, c="tab:blue", label="stable")
+    ax.scatter(v[g > 0], g[g > 0], s=22, c="tab:red", label="unstable")
+    ax.axhline(0.0, c="k", lw=0.6)
+    ax.set_xlabel(key)
+    ax.set_ylabel("growth rate Re λ")
+    if np.any(f > 0):
+        ax2 = ax.twinx()
+        ax2.plot(v, f, c="0.5", lw=0.8, ls="--", label="|Im λ|")
+        ax2.set_ylabel("frequency |Im λ|", color="0.4")
+    ax.set_title(f"leading mode against {key}")
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, path, 120)

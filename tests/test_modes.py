@@ -136,6 +136,95 @@ def test_overdamped_free_free_bending_rates_are_A_k4_over_zeta():
         assert abs(-twist[j].growth_rate / expect - 1.0) < 0.01, (j, twist[j].growth_rate, expect)
 
 
+# --- clamped ends: the cantilever, the column, Greenhill ---------------------------------------
+
+CANTILEVER_BETA_L = (1.8751040687, 4.6940911330)      # roots of cos βL cosh βL = −1
+
+
+def test_inertial_cantilever_frequencies_are_beta_L_squared_with_the_drag_shift():
+    # Clamped at s = 0, free at s = L = 1, inertial (μ = 1, A = 1, the scene's
+    # default drag η1 = η2 = 1 per unit mass), N = 33: each bending pair is a
+    # damped oscillator, λ = −η1/2 ± i√(ω² − η1²/4), ω = (βL)²√(A/μ)/L²; the
+    # first two bending frequencies within 1 % (measured −0.016 %, −0.19 %),
+    # each twice (the two transverse planes) with 0 and 1 nodes, Re λ = −η1/2 to
+    # 1e-6; the twist modes (quarter waves, ω free at the free end) at
+    # √(((2j−1)π/2L)² C/I − η2²/4) within 1 % (measured −0.008 %, −0.09 %).
+    sc = rod(33, rod__length=1.0, ends__start="clamped")
+    res = M.modes(sc, count=40)
+    assert len(res.neutral) == 0 and res.residual < 1e-12
+    bend = [m for m in res.modes if not m.neutral and m.kind == "bending" and m.frequency > 0]
+    twist = [m for m in res.modes if not m.neutral and m.kind == "twist" and m.frequency > 0]
+    eta = sc.drag.eta1
+    for j, bl in enumerate(CANTILEVER_BETA_L):
+        w = bl ** 2
+        expect = math.sqrt(w * w - eta ** 2 / 4)
+        pair = bend[2 * j:2 * j + 2]
+        errs = [m.frequency / expect - 1.0 for m in pair]
+        print(f"βL = {bl:.4f}: ω_d = {pair[0].frequency:.6f} vs {expect:.6f} ({errs[0]:+.3%})")
+        assert max(abs(e) for e in errs) < 0.01
+        assert all(abs(m.growth_rate + eta / 2) < 1e-6 for m in pair)
+        assert [m.nodes for m in pair] == [j, j]
+    for j in range(2):
+        expect = math.sqrt(((2 * j + 1) * math.pi / 2) ** 2 - sc.drag.eta2 ** 2 / 4)
+        print(f"twist {j}: {twist[j].frequency:.6f} vs {expect:.6f} ({twist[j].frequency / expect - 1:+.3%})")
+        assert abs(twist[j].frequency / expect - 1.0) < 0.01
+
+
+def test_clamped_free_column_threshold_is_euler_load():
+    # Clamped at s = 0, a dead compressive load P along the rod at the free end
+    # (ends.end_force = [−P, 0, 0], its x component varied as "ends.end_force.0"),
+    # overdamped, L = 1: the leading growth rate crosses zero at P_c = π²A/(4L²)
+    # within 0.5 % at N = 33 and 65 (measured −2.1e-4, −5.1e-5: ∝ h²), and the mode
+    # that goes unstable is the first bending pair (0 nodes).
+    pc = math.pi ** 2 / 4.0
+    err = {}
+    for n in (33, 65):
+        sc = rod(n, rod__length=1.0, model__dynamics="overdamped", ends__start="clamped",
+                 ends__end_force=[-pc, 0.0, 0.0])
+        th = M.threshold(sc, "ends.end_force.0", -1.05 * pc, -0.95 * pc, tol=1e-7)
+        err[n] = -th.value / pc - 1.0
+        print(f"column N = {n}: P_c = {-th.value:.6f} (π²/4 = {pc:.6f}, {err[n]:+.1e}), {len(th.samples)} spectra")
+        assert abs(err[n]) < 5e-3
+    assert 3.0 < err[33] / err[65] < 5.0
+    res = M.modes(M.with_values(sc, {"ends.end_force.0": -1.01 * pc}), count=2)
+    assert res.growth_rate > 0 and [m.description for m in res.modes] == ["bending, 0 nodes"] * 2
+
+
+def greenhill_rod(n, tension=1.0):
+    """tests/test_ends.py's Greenhill rod: L = 1, pinned at s = 0, pulled by a dead load T along
+    its axis at the free end, the twisting moment M at both ends and the matching uniform twist
+    ω = M/C (Tw = M/2π), overdamped; M_c = 2A√((π/L)² + T/A)."""
+    mc = 2.0 * math.sqrt(math.pi ** 2 + tension)
+    sc = rod(n, rod__length=1.0, model__dynamics="overdamped", twist__total=mc / (2 * math.pi),
+             ends__start="pinned", ends__start_moment=mc, ends__end_moment=mc, ends__end_force=[tension, 0.0, 0.0])
+    return sc, mc
+
+
+def test_greenhill_threshold_from_the_spectrum():
+    # The moment where the leading growth rate crosses zero (the two end moments and
+    # the uniform twist varied together: a dict key of `threshold`) is M_c within 1 %
+    # at N = 33 and 65 (test_ends.py's tolerance; measured 1.00338, 1.00084 M_c, the
+    # time-stepped sweep there 1.00352, 1.00082) and their O(h²) extrapolation
+    # within 1e-3 (measured 0.99999).
+    est = {}
+    for n in (33, 65):
+        sc, mc = greenhill_rod(n)
+        keys = {"ends.start_moment": 1.0, "ends.end_moment": 1.0, "twist.total": 1.0 / (2 * math.pi)}
+        est[n] = M.threshold(sc, keys, 0.95 * mc, 1.05 * mc, tol=1e-7).value / mc
+    rich = (4.0 * est[65] - est[33]) / 3.0
+    print(f"Greenhill T = 1: M/M_c N=33 {est[33]:.5f}, N=65 {est[65]:.5f}, extrapolated {rich:.5f}")
+    assert abs(est[33] - 1.0) < 1e-2 and abs(est[65] - 1.0) < 1e-2
+    assert abs(rich - 1.0) < 1e-3
+
+
+def test_with_values_sets_a_vector_component_and_names_a_bad_one():
+    sc = rod(8, ends__start="clamped", ends__end_force=[1.0, 2.0, 3.0])
+    assert tuple(M.with_values(sc, {"ends.end_force.1": -5.0}).ends.end_force) == (1.0, -5.0, 3.0)
+    for bad in ("ends.end_force.3", "ends.end_force.x", "ends.end_force.0.1"):
+        with pytest.raises(tr.SceneError, match="end_force"):
+            M.with_values(sc, {bad: 1.0})
+
+
 # --- neutral modes ------------------------------------------------------------------------------
 
 NEUTRAL_CASES = {
@@ -146,6 +235,9 @@ NEUTRAL_CASES = {
     "free ring, overdamped": (lambda: ring(32, tw=1.0, model__dynamics="overdamped"), 6),
     "free ring, no spin damping": (lambda: ring(32, tw=1.0, drag__eta2=0.0), 7),    # + a uniform spin rate
     "clamped rod": (lambda: rod(32, ends__start="clamped"), 0),
+    # a dead load fixed in space: rotations about the pin are not symmetries (a pendulum under
+    # tension), the one about the load's line moves nothing
+    "pinned rod under tension": (lambda: rod(32, ends__start="pinned", ends__end_force=[1.0, 0.0, 0.0]), 0),
 }
 
 
@@ -305,8 +397,30 @@ def test_modes_command_prints_the_spectrum_writes_it_and_finds_the_threshold(tmp
     assert abs(value - math.sqrt(3) * (1 + 31.5 / 32**2)) < 2e-3, value
 
 
+def test_modes_command_vary_prints_and_writes_the_stability_diagram(tmp_path, capsys):
+    # `taichirod modes --vary KEY=A:B:K` at N = 24 (Tw_c(24) ≈ √3 (1 + 31.5/24²) = 1.827): the
+    # table has K rows in order, the leading rate is < 0 below and > 0 above, the sign change
+    # is named, and --out writes vary.csv (the same rows) and vary.png.
+    out = tmp_path / "vary"
+    assert cli.main(["modes", "scenes/zajac_stable.toml", "--set", "rod.nodes=24",
+                     "--vary", "twist.total=1.5:2.1:4", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "stability changes between twist.total = 1.7 and 1.9" in text
+    rows = list(csv.DictReader(open(out / "vary.csv")))
+    assert list(rows[0]) == list(M.VARY_COLUMNS)
+    assert [float(r["value"]) for r in rows] == pytest.approx([1.5, 1.7, 1.9, 2.1])
+    rates = [float(r["growth_rate"]) for r in rows]
+    assert rates[1] < 0 < rates[2] and rates == sorted(rates)
+    assert all("n = 2" in r["description"] for r in rows)
+    assert (out / "vary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_threshold_spec_is_parsed_and_bad_specs_name_the_option():
     assert M.parse_threshold("twist.total=1.6:1.9") == ("twist.total", 1.6, 1.9)
     for bad in ("twist.total=1.9:1.6", "twist.total", "total=1:2", "twist.total=a:b"):
         with pytest.raises(tr.UserError, match="--threshold"):
             M.parse_threshold(bad)
+    assert M.parse_vary("twist.total=1.5:2.0:11") == ("twist.total", 1.5, 2.0, 11)
+    for bad in ("twist.total=1.5:2.0", "twist.total=2:1:5", "twist.total=1:2:1", "total=1:2:3", "twist.total=1:2:x"):
+        with pytest.raises(tr.UserError, match="--vary"):
+            M.parse_vary(bad)

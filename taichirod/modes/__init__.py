@@ -71,11 +71,12 @@ modes (eigenvalues of Sᵀ J S, zero to finite-difference accuracy); the
 from .linearise import _Rhs  # noqa: F401 (the tests build one)
 from .linearise import (BATCH, EPS, base_scene, constraint_jacobian, geometric_rate, single_thread_blas,
                         symmetry_generators, with_values)
-from .output import CSV_COLUMNS, mode_snapshot, parse_threshold, report, write_modes
+from .output import (CSV_COLUMNS, VARY_COLUMNS, mode_snapshot, parse_threshold, parse_vary, report, vary_report,
+                     write_modes, write_vary)
 from .relax import Relaxed, relax, rest_residual
-from .spectrum import Mode, ModeResult, Threshold, modes, threshold
+from .spectrum import Mode, ModeResult, Threshold, modes, threshold, vary
 
-__all__ = ["BATCH", "EPS", "CSV_COLUMNS", "Mode", "ModeResult", "Relaxed", "Threshold", "base_scene",
-           "constraint_jacobian", "geometric_rate", "mode_snapshot", "modes", "parse_threshold",
-           "relax", "report", "rest_residual", "single_thread_blas", "symmetry_generators", "threshold",
-           "with_values", "write_modes"]
+__all__ = ["BATCH", "EPS", "CSV_COLUMNS", "VARY_COLUMNS", "Mode", "ModeResult", "Relaxed", "Threshold",
+           "base_scene", "constraint_jacobian", "geometric_rate", "mode_snapshot", "modes", "parse_threshold",
+           "parse_vary", "relax", "report", "rest_residual", "single_thread_blas", "symmetry_generators",
+           "threshold", "vary", "vary_report", "with_values", "write_modes", "write_vary"]

@@ -73,13 +73,26 @@ def single_thread_blas():
 
 
 def with_values(scene: Scene, values: dict) -> Scene:
-    """A copy of `scene` with dotted keys set (as `Ensemble.sweep` and `--set` do)."""
+    """A copy of `scene` with dotted keys set (as `Ensemble.sweep` and `--set` do).
+    A key path with a third part sets one component of a vector key:
+    "ends.end_force.0" is the x component of ends.end_force."""
     raw = scene.as_dict()
     for s_ in raw:
         if isinstance(raw[s_], dict):
             raw[s_] = {k: v for k, v in raw[s_].items() if v is not None}
     for dotted, val in values.items():
-        sec, k = dotted.split(".")
+        parts = dotted.split(".")
+        if len(parts) == 3:
+            sec, k, idx = parts
+            vec = list(raw.get(sec, {}).get(k, ()))
+            if not idx.isdigit() or int(idx) >= len(vec):
+                raise SceneError(dotted, f"{sec}.{k} has no component {idx!r} "
+                                         f"(a vector key's components are 0–{max(len(vec), 1) - 1})")
+            vec[int(idx)] = val
+            val = vec
+        elif len(parts) != 2:
+            raise SceneError(dotted, "expected SECTION.KEY or SECTION.KEY.INDEX")
+        sec, k = parts[:2]
         raw.setdefault(sec, {})[k] = val
     return scene_from_dict(raw, name=scene.name, source=scene.source)
 
@@ -272,6 +285,26 @@ def constraint_jacobian(rhs: _Rhs, y: np.ndarray, par: np.ndarray) -> np.ndarray
     return np.array(rows)
 
 
+def _rotation_axes(par: np.ndarray, held: list, n: int) -> list[np.ndarray]:
+    """An orthonormal basis of the rotation axes a that are symmetries of the
+    loads: a dead load F (a free end's applied force, the body force) is fixed
+    in space, so a rigid rotation maps a rest state to a rest state only when
+    it leaves every F unchanged, a ∥ F. No loads: all three axes; loads along
+    one direction: that one; otherwise none."""
+    loads = [par[layout.P_FX:layout.P_FZ + 1]]
+    if not any(i == 0 for i in held):
+        loads.append(par[layout.P_EF0:layout.P_EF0 + 3])
+    if not any(i == n - 1 for i in held):
+        loads.append(par[layout.P_EF1:layout.P_EF1 + 3])
+    F = np.array([f for f in loads if np.linalg.norm(f) > 0.0])
+    if len(F) == 0:
+        return list(np.eye(3))
+    _, s, vt = np.linalg.svd(F)
+    if np.sum(s > 1e-12 * s[0]) > 1:
+        return []
+    return [vt[0]]
+
+
 def symmetry_generators(rhs: _Rhs, y: np.ndarray, par: np.ndarray, scene: Scene) -> list[tuple[str, np.ndarray]]:
     """(name, generator) of the neutral directions (module docstring), unnormalised."""
     n, dim = rhs.n, rhs.dim()
@@ -283,9 +316,9 @@ def symmetry_generators(rhs: _Rhs, y: np.ndarray, par: np.ndarray, scene: Scene)
         d = np.zeros((n, 3))
         d[:, k] = 1.0
         rigid.append((f"translation {'xyz'[k]}", d))
-    for k in range(3):
-        axis = np.eye(3)[k]
-        rigid.append((f"rotation about {'xyz'[k]}", np.cross(axis, x - c)))
+    for axis in _rotation_axes(par, held, n):
+        big = np.flatnonzero(np.abs(axis) > 1e-12)
+        rigid.append((f"rotation about {'xyz'[big[0]]}" if len(big) == 1 else "rotation", np.cross(axis, x - c)))
     fields = [(nm, d) for nm, d in rigid]
     if held:
         # rigid motions that keep the held nodes fixed: the null space of their displacement
@@ -293,7 +326,7 @@ def symmetry_generators(rhs: _Rhs, y: np.ndarray, par: np.ndarray, scene: Scene)
         u, s, vt = np.linalg.svd(R)
         rank = int(np.sum(s > 1e-10 * max(1.0, s.max(initial=0.0))))
         coeff = vt[rank:].T
-        fields = [("rigid motion about the held nodes", sum(coeff[a, k] * rigid[a][1] for a in range(6)))
+        fields = [("rigid motion about the held nodes", sum(coeff[a, k] * rigid[a][1] for a in range(len(rigid))))
                   for k in range(coeff.shape[1])]
     gens = []
     for nm, d in fields:

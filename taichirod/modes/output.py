@@ -81,6 +81,50 @@ def parse_threshold(text: str) -> tuple[str, float, float]:
     return key.strip(), lo, hi
 
 
+VARY_COLUMNS = ("value", "growth_rate", "frequency", "description")
+
+
+def parse_vary(text: str) -> tuple[str, float, float, int]:
+    """"twist.total=1.5:2.0:11" → ("twist.total", 1.5, 2.0, 11)."""
+    try:
+        key, rng = text.split("=", 1)
+        lo, hi, k = rng.split(":")
+        lo, hi, k = float(lo), float(hi), int(k)
+    except ValueError:
+        raise UserError(f"--vary: expected KEY=A:B:K (e.g. twist.total=1.5:2.0:11), got {text!r}") from None
+    if "." not in key or not lo < hi or k < 2:
+        raise UserError(f"--vary: expected a dotted key, A < B and K >= 2 values, got {text!r}")
+    return key.strip(), lo, hi, k
+
+
+def vary_report(rows: list[dict], key: str) -> str:
+    """The stability diagram of `spectrum.vary` as a text table, with the
+    first sign change of the leading growth rate (if any)."""
+    lines = [f"{key:>16} {'growth rate':>14} {'frequency':>14}  description"]
+    for r in rows:
+        lines.append(f"{r['value']:16.8g} {r['growth_rate']:14.8g} {r['frequency']:14.8g}  {r['description']}")
+    for a, b in zip(rows[:-1], rows[1:]):
+        if a["growth_rate"] * b["growth_rate"] <= 0 and a["growth_rate"] != b["growth_rate"]:
+            lines.append(f"stability changes between {key} = {a['value']:.8g} and {b['value']:.8g} "
+                         f"(--threshold {key}={a['value']:.8g}:{b['value']:.8g} finds it)")
+            break
+    else:
+        lines.append(f"{'unstable' if rows[0]['growth_rate'] > 0 else 'stable'} over the whole range")
+    return "\n".join(lines)
+
+
+def write_vary(rows: list[dict], path) -> Path:
+    """vary.csv: one row per value (VARY_COLUMNS)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(VARY_COLUMNS)
+        w.writerows((f"{r['value']:.12g}", f"{r['growth_rate']:.12g}", f"{r['frequency']:.12g}", r["description"])
+                    for r in rows)
+    return path
+
+
 def report(result: ModeResult) -> str:
     """A text table of the modes (what `taichirod modes` prints)."""
     lines = [f"{result.scene.name}: {result.model}, N = {len(result.state['x'])}, tangent space {result.tangent_dim}, "

@@ -167,16 +167,20 @@ def _classify(x, closed, dx, dom, length):
 
 
 def _order(lam: np.ndarray) -> np.ndarray:
-    """Descending real part; eigenvalues whose real parts agree to 1e-6 of the
-    spectral scale (e.g. the damped oscillations of an inertial rod, all at
-    −η/2) by ascending |Im λ|, so the slowest oscillations come first."""
+    """Descending real part; eigenvalues whose real parts agree (e.g. the
+    damped oscillations of an inertial rod, all at −η/2) by ascending |Im λ|,
+    so the slowest oscillations come first. Real parts agree when they differ
+    by at most 1e-6 of the larger |λ| of the two plus 1e-9 of the spectral
+    scale (the finite-difference noise): a tolerance relative to the scale
+    alone would, in a stiff overdamped spectrum (scale ~1e7 at N = 33), merge
+    a slow bending mode with a twist mode a hundred times faster."""
     if len(lam) == 0:
         return np.zeros(0, int)
     idx = np.argsort(-lam.real, kind="stable")
-    tol = 1e-6 * np.abs(lam).max()
+    floor = 1e-9 * np.abs(lam).max()
     groups, cur = [], [idx[0]]
     for a, b in zip(idx[:-1], idx[1:]):
-        if lam[a].real - lam[b].real <= tol:
+        if lam[a].real - lam[b].real <= 1e-6 * max(abs(lam[a]), abs(lam[b])) + floor:
             cur.append(b)
         else:
             groups.append(cur)
@@ -302,25 +306,61 @@ class Threshold:
         return self.value
 
 
-def threshold(scene: Scene, key: str, lo: float, hi: float, tol: float = 1e-6, count: int = 1,
+def _setting(key) -> tuple[str, dict]:
+    """(label, {dotted key: factor}) of a threshold or vary key: one dotted key
+    (factor 1; "ends.end_force.0" is a vector key's component, `with_values`)
+    or a dict of keys set together, each to factor × the value (e.g. the two
+    end moments and the matching uniform twist of a Greenhill rod)."""
+    if isinstance(key, str):
+        return key, {key: 1.0}
+    factors = {str(k): float(f) for k, f in dict(key).items()}
+    return ",".join(factors), factors
+
+
+def _leading_at(scene: Scene, factors: dict, v: float, count: int = 1, eps: float | None = None,
+                vectors: bool = False) -> Mode:
+    """The leading non-neutral mode about the unperturbed initial state of
+    `scene` with the keys set to factor × v (its eigenvector and description
+    only with `vectors`: the eigenvalues alone cost a third as much)."""
+    sim = Simulation(base_scene(with_values(scene, {k: f * float(v) for k, f in factors.items()})))
+    with single_thread_blas():
+        return _spectrum(sim, count, eps, False, vectors=vectors).leading
+
+
+def vary(scene: Scene, key, lo: float, hi: float, count: int, eps: float | None = None) -> list[dict]:
+    """The stability diagram: the leading non-neutral mode at `count` equally
+    spaced values of the key (a dotted key or a dict of keys, `threshold`) in
+    [lo, hi], about the unperturbed initial state at each value. Rows
+    {"value", "growth_rate", "frequency", "description"}, in order of the value."""
+    _, factors = _setting(key)
+    rows = []
+    for v in np.linspace(float(lo), float(hi), int(count)):
+        m = _leading_at(scene, factors, v, eps=eps, vectors=True)
+        rows.append({"value": float(v), "growth_rate": m.growth_rate, "frequency": m.frequency,
+                     "description": m.description})
+    return rows
+
+
+def threshold(scene: Scene, key, lo: float, hi: float, tol: float = 1e-6, count: int = 1,
               eps: float | None = None, scan: int = 6) -> Threshold:
-    """The value of the dotted scene key (e.g. "twist.total") in [lo, hi] at
+    """The value of the dotted scene key (e.g. "twist.total", or a vector
+    key's component "ends.end_force.0", or a dict {dotted key: factor} of keys
+    set together to factor × the value) in [lo, hi] at
     which the leading non-neutral growth rate of `modes` (about the scene's
     unperturbed initial state) crosses zero: Brent's method (scipy brentq) to
     xtol = tol, from [lo, hi] or, when the rates there have the same sign,
     from the first sign change on `scan` equal subintervals."""
     brentq = scipy_linalg()[1].brentq
-
-
+    label, factors = _setting(key)
     samples = []
 
+    seen = {}
 
-    def rate(v):
-        sim = Simulation(base_scene(with_values(scene, {key: float(v)})))
-        with single_thread_blas():
-            r = _spectrum(sim, count, eps, False, vectors=False).growth_rate
-        samples.append((float(v), r))
-        return r
+    def rate(v):                                 # brentq evaluates the bracket's ends again
+        if float(v) not in seen:
+            seen[float(v)] = _leading_at(scene, factors, v, count, eps).growth_rate
+            samples.append((float(v), seen[float(v)]))
+        return seen[float(v)]
 
     a, b = float(lo), float(hi)
     ra, rb = rate(a), rate(b)
@@ -332,7 +372,7 @@ def threshold(scene: Scene, key: str, lo: float, hi: float, tol: float = 1e-6, c
                 a, b = grid[k], grid[k + 1]
                 break
         else:
-            raise UserError(f"threshold: the leading growth rate does not change sign for {key} in [{lo}, {hi}] "
+            raise UserError(f"threshold: the leading growth rate does not change sign for {label} in [{lo}, {hi}] "
                             f"(rates {', '.join(f'{r:.3g}' for r in rates)})")
     value = brentq(rate, a, b, xtol=tol, rtol=4 * np.finfo(float).eps)
-    return Threshold(key, float(value), (a, b), samples)
+    return Threshold(label, float(value), (a, b), samples)
