@@ -342,7 +342,8 @@ def test_relax_returns_a_perturbed_stable_ring_to_the_twisted_circle():
     # (residual force < 1e-8; measured 6e-13), the planar circle (out of plane
     # < 1e-8), with its linking number kept: the relaxed twist is the initial
     # Tw + Wr to 1e-8. Its spectrum is then that of the exact circle at that
-    # twist (8 leading eigenvalues to 1e-6 of the spectral scale).
+    # twist (8 leading eigenvalues to 1e-6 of the spectral scale), also when
+    # relaxed from the run's state at t = 0.5 (`at` with `relax`).
     sc = ring(32, tw=1.2, rod__perturbation=1e-2)
     sim0 = tr.Simulation(sc)
     lk0 = sim0.diagnostics()["Lk"]
@@ -356,6 +357,10 @@ def test_relax_returns_a_perturbed_stable_ring_to_the_twisted_circle():
     b = M.modes(ring(32, tw=tw), count=8)
     scale = np.abs(b.spectrum).max()
     assert mismatch(nonneutral(a), b.spectrum[:12]) < 1e-6 * scale
+    # `--at T --relax`: relaxed from the run's state at T, the same rest state and spectrum
+    c = M.modes(sc, count=8, at=0.5, relax=True)
+    assert c.residual < 1e-8
+    assert mismatch(nonneutral(c), b.spectrum[:12]) < 1e-6 * scale
 
 
 def test_write_modes_files_hold_the_modes(tmp_path):

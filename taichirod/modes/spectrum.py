@@ -200,15 +200,14 @@ def _normalise(vec: np.ndarray, rhs: _Rhs):
 
 
 def _base_simulation(obj, at, relax_first):
-
+    """The state to linearise about: a Scene's unperturbed initial state, its
+    run's state at time `at`, either driven to rest first with `relax_first`
+    (from the run's state at `at`: the equilibrium the run settles into), or
+    a Simulation's current state (likewise)."""
     if isinstance(obj, Scene):
-        if at is not None:
-            sim = Simulation(obj)
-            sim.advance_to(float(at))
-            return sim
-        if relax_first:
-            return relax(obj).simulation_of(obj)
-        return Simulation(base_scene(obj))
+        if at is None:
+            return relax(obj).simulation_of(obj) if relax_first else Simulation(base_scene(obj))
+        obj = Simulation(obj)
     sim = obj
     if at is not None:
         sim.advance_to(float(at))
