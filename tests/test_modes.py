@@ -335,6 +335,24 @@ def test_growth_rate_matches_time_stepping_above_threshold():
     assert abs(rate / lam - 1.0) < 0.01
 
 
+@pytest.mark.slow
+def test_relaxed_clover_is_a_stable_equilibrium():
+    # scenes/clover.toml (N = 128, contact on) relaxed from its perturbed start
+    # (`taichirod modes scenes/clover.toml --relax`; ~4–8 min on 2 cores): at rest
+    # (residual < 1e-8; measured 9e-10) in the four-leaf clover (Wr = 2.276, the
+    # scene's run: 2.2765), the 6 rigid motions neutral (|λ| < 1e-8), every
+    # other mode decaying: the leading rate −0.235 (an out-of-plane n = 4 mode),
+    # below −0.05 (the gap: a tenth of the drag's −η/2 = −2.5 scale, and far
+    # above the finite-difference noise).
+    sc = tr.load_scene("scenes/clover.toml")
+    res = M.modes(sc, count=4, relax=True)
+    print(M.report(res))
+    assert res.residual < 1e-8
+    assert writhe(res.state["x"]) == pytest.approx(2.2765, abs=2e-3)
+    assert len(res.neutral) == 6 and np.all(np.abs(res.neutral_eigenvalues) < 1e-8)
+    assert res.growth_rate < -0.05
+
+
 # --- relax and output ----------------------------------------------------------------------------
 
 def test_relax_returns_a_perturbed_stable_ring_to_the_twisted_circle():

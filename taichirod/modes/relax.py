@@ -9,6 +9,7 @@ import numpy as np
 
 from ..scene import Scene
 from ..simulation import Simulation
+from ..writhe import writhe
 from .linearise import _linearise, _Rhs, base_scene, single_thread_blas, with_values
 
 
@@ -51,8 +52,39 @@ def rest_residual(scene: Scene, x: np.ndarray, omega: np.ndarray) -> tuple[float
     return float(max(force, np.abs(fw).max(), np.abs(fm).max())), force
 
 
+def _linking(x: np.ndarray, omega: np.ndarray, scene: Scene) -> float:
+    """Lk = Tw + Wr of a ring (Tw = Σ ω h / 2π, Wr the polygon's writhe)."""
+    return float(np.sum(omega) * scene.h / (2.0 * math.pi) + writhe(x))
+
+
+def _newton(scene, rscene, sim, x, om, res, force, tol, steps):
+    """Newton's method of `relax` (step 2) from (x, ω): the best state of at
+    most `steps` iterations, stopping below tol or when the residual has grown
+    a thousandfold over the best (diverging). Not monotone: near contact the
+    residual is the steep contact force, a poor distance from rest, and it
+    may rise for a step on the way in."""
+    lk0 = _linking(x, om, rscene) if sim.closed else None
+    best = (x, om, res, force)
+    with single_thread_blas():
+        for _ in range(steps):
+            if res <= tol or res > 1e3 * best[2]:
+                break
+            sim.set_state(x=x, v=np.zeros_like(x), omega=om, spin=np.zeros(len(om)), project=True)
+            lin = _linearise(sim, batch=64)
+            z = np.linalg.lstsq(lin.A, -(lin.Q.T @ lin.f0), rcond=1e-10)[0]
+            xn, _, omn, _ = lin.rhs.unpack(lin.y0 + lin.Q @ z)
+            sim.set_state(x=xn, v=np.zeros_like(xn), omega=omn, spin=np.zeros(len(omn)), project=True)
+            x, om = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
+            if lk0 is not None:          # the step keeps Lk to first order only: restore it exactly
+                om = om + 2.0 * math.pi * (lk0 - _linking(x, om, rscene)) / (len(om) * rscene.h)
+            res, force = rest_residual(scene, x, om)
+            if res < best[2]:
+                best = (x, om, res, force)
+    return best
+
+
 def relax(scene: Scene, start: dict | None = None, tol: float = 1e-9, t_max: float = 500.0,
-          newton: int = 8) -> Relaxed:
+          newton: int = 12) -> Relaxed:
     """Drive a scene's state to rest, from its initial state with its
     perturbation (or `start`: a snapshot-like dict with x and omega).
 
@@ -68,7 +100,9 @@ def relax(scene: Scene, start: dict | None = None, tol: float = 1e-9, t_max: flo
     2. Newton's method on f = 0 in the tangent space of the overdamped
        model's constraints (edge lengths, held ends, Lk): z = −(QᵀJQ)⁺Qᵀf
        (least squares: the neutral directions are singular), positions then
-       projected back onto exact edge lengths; at most `newton` steps, until
+       projected back onto exact edge lengths and, on a ring, the twist
+       shifted uniformly to restore Lk (the step keeps it to first order
+       only; far from rest the second-order drift was 1e-3); at most `newton` steps, until
        the residual is below tol. From the nearby rest state it converges
        quadratically (to an unstable equilibrium as well, should the
        stepping have brought the state near one)."""
@@ -91,18 +125,5 @@ def relax(scene: Scene, start: dict | None = None, tol: float = 1e-9, t_max: flo
             break
         x, om, res, force, best = xn, omn, rn, fn, rn
         dt_check = min(2.0 * dt_check, 20.0)
-    with single_thread_blas():
-        for _ in range(newton):
-            if res <= tol:
-                break
-            sim.set_state(x=x, v=np.zeros_like(x), omega=om, spin=np.zeros(len(om)), project=True)
-            lin = _linearise(sim, batch=64)
-            z = np.linalg.lstsq(lin.A, -(lin.Q.T @ lin.f0), rcond=1e-10)[0]
-            xn, _, omn, _ = lin.rhs.unpack(lin.y0 + lin.Q @ z)
-            sim.set_state(x=xn, v=np.zeros_like(xn), omega=omn, spin=np.zeros(len(omn)), project=True)
-            xn, omn = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
-            rn, fn = rest_residual(scene, xn, omn)
-            if rn >= res:
-                break
-            x, om, res, force = xn, omn, rn, fn
+    x, om, res, force = _newton(scene, rscene, sim, x, om, res, force, tol, newton)
     return Relaxed(scene, x, om, res, force, t, res <= tol)
