@@ -93,7 +93,8 @@ def relax(scene: Scene, start: dict | None = None, tol: float = 1e-9, t_max: flo
        inertial model, ω uniform along a ring, no inertial ringing) with the
        implicit integrator's adaptive steps (Lk exact), until the residual of
        `scene`'s own dynamics (`rest_residual`) stops falling, is below
-       max(tol, 1e-4) (close enough for Newton), or t_max is reached. Near rest the adaptive step hovers
+       max(tol, 1e-4) (close enough for Newton), or t_max is reached; a state
+       farther from rest than the start is not taken (Newton starts from the start). Near rest the adaptive step hovers
        at its stability ceiling, and the residual there stalls around 1e-8–1e-5
        and can creep up again, so the time stepping only brings the state
        close.
@@ -113,9 +114,10 @@ def relax(scene: Scene, start: dict | None = None, tol: float = 1e-9, t_max: flo
     sim = Simulation(rscene)
     if start is not None:
         sim.set_state(x=start["x"], omega=start["omega"], project=True)
-    t, dt_check, best = 0.0, 1.0, math.inf
+    t, dt_check = 0.0, 1.0
     x, om = sim.x.to_numpy()[0], sim.omega.to_numpy()[0]
     res, force = rest_residual(scene, x, om)
+    best = res                          # stepping that leaves the state farther from rest is not taken
     while res > max(tol, 1e-4) and t < t_max:
         t = min(t + dt_check, t_max)
         sim.advance_to(t)
