@@ -81,10 +81,6 @@ def lean_frontend() -> bool:
 
     def get_tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features=None, args=None,
                          ast_builder=None, is_real_function=False):
-        if not is_kernel and not is_real_function and ast_builder is not None:
-            # a ti.func inlined into a real function is built into that function, not the kernel
-            # (Taichi 1.7 takes the kernel's builder: any branch or loop in it then crashes)
-            ast_builder = impl.get_runtime().compiling_callable.ast_builder()
         func = self.func
         if func not in sources:
             file = kernel_impl.getsourcefile(func)
