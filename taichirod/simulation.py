@@ -144,7 +144,7 @@ class Simulation:
     def t(self) -> float:
         """Time reached by every rod of the batch."""
         if self.implicit:
-            if self._clock is not None and self._clock == self._clock:
+            if self._clock is not None and not math.isnan(self._clock):
                 return self._clock
             return float(self._par_column(layout.P_T).min())
         return self.t0 + self._nsteps * self._dt
@@ -174,7 +174,7 @@ class Simulation:
         if not self.implicit:
             return False
         if self._clock is not None:
-            return self._clock != self._clock
+            return math.isnan(self._clock)
         return bool(self._par_column(layout.P_FAIL).max() > 0)
 
     def failure(self) -> str:
