@@ -83,6 +83,7 @@ nav:
       - Tension and constraints: physics/tension.md
       - Contact: physics/contact.md
       - Ends: physics/ends.md
+      - Rest curvature: physics/rest_curvature.md
       - Rods in water: physics/overdamped.md
       - Units: physics/units.md
       - Thermal sampling: physics/thermal.md

@@ -79,6 +79,9 @@ DEFAULT_NOTE = {
     "twist.total": "0 (closed); open: ω = ω0",
     "ends.start_turn_time": "— (required with `ends.start_turns`)",
     "ends.end_turn_time": "— (required with `ends.end_turns`)",
+    "ends.start_travel_time": "— (required with `ends.start_travel`)",
+    "ends.end_travel_time": "— (required with `ends.end_travel`)",
+    "material.kappa0_table": "— (`material.kappa0` applies)",
     **{f"physical.{k}": "—" for k in ("contour_length", "bending_persistence", "bending_stiffness",
                                       "twist_persistence", "twist_stiffness", "radius", "t_end",
                                       "output_interval", "supercoiling")},
@@ -93,7 +96,7 @@ DEFAULT_NOTE = {
 DATE_FREE = {}       # key → a date-free description, while the schema text of that key still has a date
 
 KIND = {"int": "integer", "float": "number", "str": "string", "bool": "boolean", "float_or_auto": "number or `\"auto\"`",
-        "vec3": "3 numbers", "quantity": "quantity with a unit"}
+        "vec3": "3 numbers", "vec2": "2 numbers", "table3": "rows [s/L, a, b]", "quantity": "quantity with a unit"}
 
 
 def _dotted(sec: str, key: str) -> str:

@@ -51,6 +51,11 @@ def rod_parameters(scene: Scene) -> np.ndarray:
             p[layout.P_WEND0 + k] = scene.material.omega0 + getattr(scene.ends, f"{w}_moment")    # C = 1
             p[layout.P_DRATE0 + k], p[layout.P_DSTOP0 + k] = drive(scene, w) if spun else (0.0, math.inf)
             p[layout.P_EF0 + 3 * k:layout.P_EF0 + 3 * k + 3] = getattr(scene.ends, f"{w}_force")
+            travel = getattr(scene.ends, f"{w}_travel")
+            if any(c != 0.0 for c in travel):
+                stop = getattr(scene.ends, f"{w}_travel_time")
+                p[layout.P_TRV0 + 3 * k:layout.P_TRV0 + 3 * k + 3] = np.asarray(travel) / stop
+                p[layout.P_TRSTOP0 + k] = stop
     p[layout.P_KT] = scene.thermal.kT
     p[layout.P_SEED] = scene.thermal.seed
     p[layout.P_FIXMAN] = float(scene.thermal.fixman)
@@ -71,7 +76,9 @@ def rod_parameters(scene: Scene) -> np.ndarray:
         # (a turning clamp works on the rod: no check then)
         p[layout.P_ECHECK] = float(not scene.contact.enabled and scene.growth.rate == 0.0 and scene.thermal.kT == 0.0
                               and scene.drag.eta1 > 0.0 and scene.drag.eta2 > 0.0
-                              and p[layout.P_DRATE0] == 0.0 and p[layout.P_DRATE1] == 0.0)
+                              and p[layout.P_DRATE0] == 0.0 and p[layout.P_DRATE1] == 0.0
+                              and not scene.curved
+                              and not np.any(p[layout.P_TRV0:layout.P_TRV0 + 6]))   # a travelling end works on it       # (the kernels' energy has no rest curvature term)
         p[layout.P_ERISE] = ENERGY_RISE_OVERDAMPED if scene.overdamped else ENERGY_RISE_INERTIAL
         p[layout.P_FAC_TAU] = p[layout.P_FAC_H] = -1.0
     return p
@@ -97,6 +104,8 @@ def batch_features(scenes) -> int:
         f |= layout.F_OVERDAMPED
     if any(sc.has_ends for sc in scenes):
         f |= layout.F_ENDS
+    if any(sc.curved for sc in scenes):
+        f |= layout.F_CURVED
     if any(sc.thermal.kT > 0.0 for sc in scenes):
         f |= layout.F_THERMAL
         if scenes[0].thermal.scheme == "midpoint":

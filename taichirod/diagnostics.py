@@ -11,7 +11,9 @@ t_s, length_m (physical time in s and contour length in m of a scene in
 physical units, NaN otherwise), end_force_{x,y,z}{0,1} (the force on the rod
 at its start (0) and end (1): a held end's reaction, a free end's applied
 load), end_moment0/1 (the twisting moment C(ω − ω0) at each end), extension
-(end-to-end distance, between the clamp points of clamped ends); NaN on closed rods. With the start clamped, Wr is
+(end-to-end distance, between the clamp points of clamped ends); NaN on closed rods; kappa1, kappa2 (the mean
+material-frame curvature components over the vertices) and rest_energy (what the rest curvature adds to the
+bending energy, which is then taken about κ0), NaN and 0 on rods without a rest curvature. With the start clamped, Wr is
 Fuller's writhe relative to the start clamp's tangent and Lk = Tw + Wr (a
 topological invariant while the far end's tangent is held too).
 """
@@ -27,7 +29,7 @@ from .writhe import fuller_writhe, writhe
 COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
            "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected", "t_s", "length_m",
            "end_force_x0", "end_force_y0", "end_force_z0", "end_force_x1", "end_force_y1", "end_force_z1",
-           "end_moment0", "end_moment1", "extension")
+           "end_moment0", "end_moment1", "extension", "kappa1", "kappa2", "rest_energy")
 
 
 def edges(x: np.ndarray, closed: bool) -> np.ndarray:
@@ -183,7 +185,7 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
     d["Lk"] = d["Tw"] + d["Wr"]
     d["kinetic"] = 0.0 if overdamped else kinetic_energy(v, h, closed)
     d["spin"] = 0.0 if overdamped else spin_energy(spin, h)
-    d["bending"] = bending_energy(x, h, gamma, closed)
+    d["bending"] = snap["bending_rest"] if "bending_rest" in snap else bending_energy(x, h, gamma, closed)
     d["twist"] = twist_energy(omega, h, omega0, closed, tw_w)
     d["contact_energy"] = float(snap.get("contact_energy", 0.0))
     d["energy"] = d["kinetic"] + d["spin"] + d["bending"] + d["twist"] + d["contact_energy"]
@@ -204,4 +206,9 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
             d[f"end_force_{name}{k}"] = float(force[k, c])
         d[f"end_moment{k}"] = float(moment[k])
     d["extension"] = float(snap.get("extension", math.nan))
+    kappa = snap.get("kappa")
+    inner = slice(None) if closed else slice(1, -1)
+    d["kappa1"] = float(np.mean(kappa[inner, 0])) if kappa is not None else math.nan
+    d["kappa2"] = float(np.mean(kappa[inner, 1])) if kappa is not None else math.nan
+    d["rest_energy"] = float(snap.get("rest_energy", 0.0))
     return {k: d[k] for k in COLUMNS}

@@ -24,20 +24,24 @@ def curvature_binormal(e0, e1):
 
 
 @ti.func
-def vertex_gradients(e0, e1, h, ginv, twist_excess):
+def vertex_gradients(e0, e1, h, ginv, twist_excess, cb):
     """Returns (κb, ∂E/∂e⁰, ∂E/∂e¹) of the bending + twist energy at a vertex.
 
     twist_excess = ω_i − ω0. Bending part (Γ⁻¹/h)[2e¹×κb − k²((l¹/l⁰)e⁰ + e¹)]/D
-    and likewise for e¹; coupling part (ω_i − ω0) κb/(2l).
+    and likewise for e¹; coupling part (ω_i − ω0) κb/(2l). A rest curvature
+    (`curvature`, cb = c̄; 0 without one, which leaves every number as it
+    was): the bending part of (A/2h)(|κb|² − 2κb·c̄) is the same with κb − c̄ in
+    the cross term and κb·(κb − c̄) for k² (c̄ is carried with the frames).
     """
     l0 = e0.norm()
     l1 = e1.norm()
     den = l0 * l1 + e0.dot(e1)
     kb = 2.0 * e0.cross(e1) / den
-    k2 = kb.dot(kb)
+    ke = kb - cb
+    k2 = kb.dot(ke)
     s = ginv / (h * den)
-    g0 = s * (2.0 * e1.cross(kb) - k2 * ((l1 / l0) * e0 + e1))
-    g1 = s * (2.0 * kb.cross(e0) - k2 * ((l0 / l1) * e1 + e0))
+    g0 = s * (2.0 * e1.cross(ke) - k2 * ((l1 / l0) * e0 + e1))
+    g1 = s * (2.0 * ke.cross(e0) - k2 * ((l0 / l1) * e1 + e0))
     g0 += twist_excess * kb / (2.0 * l0)
     g1 += twist_excess * kb / (2.0 * l1)
     return kb, g0, g1

@@ -22,6 +22,7 @@ F_OVERDAMPED = 8   # no inertia: velocity = mobility × force
 F_ENDS = 16        # held (pinned/clamped), loaded or turned ends of an open rod ([ends])
 F_THERMAL = 32     # thermal noise ([thermal]): random forces and torques, the Fixman force
 F_TMID = 64        # with F_THERMAL: the two-stage midpoint scheme (thermal.scheme = "midpoint"); without: Euler
+F_CURVED = 128     # a rest curvature κ0 in the material frame ([material] kappa0; `curvature`)
 
 # vec3 work slots
 V_XS = 0     # stage position (nodes)
@@ -49,7 +50,10 @@ V_NZ = 19    # the step's random force on each node (isotropic part; nodes)
 V_FXE = 20   # ∂U_F/∂e_j of the Fixman potential (edges)
 V_D0 = 21    # canonical director of V_T0 (edges)
 V_DN = 22    # V_D0 parallel-transported to the stage's tangent V_T (edges)
-NV = 23
+# rest curvature (F_CURVED)
+V_M1 = 23    # the material director m1 at the stage (edges; m2 = t × m1)
+V_CB = 24    # the rest curvature binormal c̄_i = (h/2) Σ_j (κ0₁ m2^j − κ0₂ m1^j) of vertex i's two edges
+NV = 25
 
 # scalar work slots
 S_WS = 0     # stage ω (vertices)
@@ -96,7 +100,12 @@ S_FW = 44    # ∂U_F/∂c_v, c_v = t_{v−1}·t_v (vertices)
 S_FP = 45    # closed rods: T⁻¹e_0 and T⁻¹e_{n−1} (T: G without its corners)
 S_FQ = 46
 S_REF0 = 47  # reference twist at yₙ (vertices; implicit: the geometric twist)
-NS = 48
+# rest curvature (F_CURVED)
+S_K1 = 48    # κ0₁, κ0₂ at each vertex (per unit length; set from the scene, kept by every step)
+S_K2 = 49
+S_TQ = 50    # the rest curvature's twisting moment on edge j over h: its ṁ_j (inertial) or torque rate
+S_E1M = 51   # implicit: that rate at yₙ (the explicit part of the spin equation)
+NS = 52
 
 # per-rod parameters
 P_H = 0       # edge length h(t) at the start of the current step
@@ -167,4 +176,17 @@ P_KT = 69       # kT (0: no noise on this rod)
 P_SEED = 70     # the noise seed (an integer) and the rod's stream (its index in the batch)
 P_STREAM = 71
 P_FIXMAN = 72   # 1: add the Fixman force (kT/2)∇ln det G
-NP = 73
+# rest curvature (F_CURVED): the material frame is carried by the director of edge 0 and the twist
+P_U0 = 73       # the material director m1 of edge 0 (3 slots; ⊥ its tangent P_T0N)
+P_T0N = 76      # the unit tangent of edge 0 when P_U0 was last set (3 slots)
+P_THS = 79      # the material angle edge 0 has turned by at the stage being evaluated (0 at the state)
+P_THA = 80      # the angle it turns by over the step (set by the integrator's stages)
+P_THM = 81      # implicit: edge 0's spin at yₙ
+# travelling held ends ([ends] *_travel): index 0 the start, 1 the end
+P_TRV0 = 82     # the held end's velocity while it travels (3 slots), for the end: P_TRV1 (3 slots)
+P_TRV1 = 85
+P_TRSTOP0 = 88  # the time its travel ends
+P_TRSTOP1 = 89
+P_VC0 = 90      # its mean velocity over the current step (3 slots; exact displacement), the end's P_VC1
+P_VC1 = 93
+NP = 96

@@ -92,6 +92,13 @@ def snapshot_mesh(snap: dict, closed: bool) -> meshio.Mesh:
         "curvature": snap["curvature"],
     }
     cell_data = {"edge_tension": [snap["tension"]], "spin_rate": [snap["spin"]]}
+    if "kappa" in snap:          # a rest curvature: the material frame's data
+        point_data["kappa1"] = snap["kappa"][:, 0]
+        point_data["kappa2"] = snap["kappa"][:, 1]
+        ang = snap["material_angle"]
+        point_data["material_angle"] = np.arctan2(node_average(np.sin(ang), n, closed), node_average(np.cos(ang), n, closed))
+        cell_data["director"] = [snap["director"]]
+        cell_data["material_angle"] = [ang]
     return meshio.Mesh(x, [("line", edge_cells(n, closed))], point_data=point_data, cell_data=cell_data)
 
 

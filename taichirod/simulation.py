@@ -13,6 +13,7 @@ import math
 import numpy as np
 import taichi as ti
 
+from . import curvature
 from . import diagnostics
 from . import layout
 from .batch import BATCH_SHARED, batch_features, check_batch, noise_streams, rod_parameters
@@ -97,6 +98,52 @@ class Simulation:
         self.wv.fill(0.0)
         self.ws.fill(0.0)
         self.cells = ti.ndarray(ti.i32, shape=(B, cells_size(n) if self.contact else 1))
+        if self.feats & layout.F_CURVED:
+            self._fill_rest_curvature()
+
+    def _fill_rest_curvature(self):
+        """κ0 of each node into the work slots S_K1, S_K2 (they stay for the
+        run: no kernel writes them), from each rod's material fraction s/L."""
+        n = self.n
+        ws = self.ws.to_numpy()
+        for b, sc in enumerate(self.scenes):
+            if self.closed:
+                frac = np.arange(n) / n
+            else:
+                start = 0.5 if sc.ends.start == "clamped" else 0.0
+                frac = np.clip((np.arange(n) - start) / (n - 1 - 0.5 * sc.clamps), 0.0, 1.0)
+            k = sc.rest_curvature(frac)
+            ws[b, :, layout.S_K1] = k[:, 0]
+            ws[b, :, layout.S_K2] = k[:, 1]
+        self.ws.from_numpy(ws)
+
+    def _carry_director(self):
+        """Edge 0's material director (P_U0) made ⊥ its current tangent (the
+        canonical director on a first call), with P_T0N that tangent; a rod
+        whose director is already current is left bit-for-bit as it is."""
+        x = self.x.to_numpy()
+        p = self._par_numpy().copy()
+        ws = None
+        changed = False
+        for b in range(self.B):
+            t = x[b, 1] - x[b, 0]
+            t = t / np.linalg.norm(t)
+            u = p[b, layout.P_U0:layout.P_U0 + 3]
+            tn = p[b, layout.P_T0N:layout.P_T0N + 3]
+            if np.linalg.norm(tn - t) <= 1e-12 and abs(np.linalg.norm(u) - 1.0) <= 1e-12 and abs(u @ t) <= 1e-12:
+                continue
+            if np.linalg.norm(u) > 0:
+                p[b, layout.P_U0:layout.P_U0 + 3] = curvature.start_director(x[b], u)
+            elif self.scenes[b].rod.shape in ("circle", "arc"):     # a curved start: κ0 turned to its curvature
+                ws = self.ws.to_numpy() if ws is None else ws
+                p[b, layout.P_U0:layout.P_U0 + 3] = curvature.start_director(x[b], None, ws[b, 1, [layout.S_K1, layout.S_K2]])
+            else:
+                p[b, layout.P_U0:layout.P_U0 + 3] = curvature.start_director(x[b])
+            p[b, layout.P_T0N:layout.P_T0N + 3] = t
+            p[b, layout.P_THS] = p[b, layout.P_THA] = 0.0
+            changed = True
+        if changed:
+            self._set_par(p)
 
     def _batched(self, a, width):
         a = np.asarray(a, dtype=np.float64)
@@ -123,6 +170,8 @@ class Simulation:
             om = self.omega.to_numpy()
             stage.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
             self.omega.from_numpy(om)
+        if self.feats & layout.F_CURVED:
+            self._carry_director()
 
     # -- time stepping ------------------------------------------------------
     def _par_numpy(self) -> np.ndarray:
@@ -398,10 +447,26 @@ class Simulation:
             }
             if self.contact:
                 snap["contact_energy"] = float(np.sum(ws[rod, :, layout.S_DEN]))
+            if self.feats & layout.F_CURVED:
+                snap.update(self._rest_curvature_data(rod, par[rod], xs[rod], oms[rod], ws[rod]))
             if not self.closed:
                 snap.update(self._end_loads(rod, par[rod], xs[rod], oms[rod], wf))
             out.append(snap)
         return out
+
+    def _rest_curvature_data(self, rod, p, x, omega, ws) -> dict:
+        """A curved rod's frame data: the material curvature (κ₁, κ₂) at the
+        nodes, the director m1 and material angle on the edges, the bending
+        energy about κ0 and what κ0 adds to it (`curvature`)."""
+        u0 = p[layout.P_U0:layout.P_U0 + 3]
+        h = float(p[layout.P_H])
+        a = self.scenes[rod].bending_stiffness
+        k0 = np.stack([ws[:, layout.S_K1], ws[:, layout.S_K2]], axis=1)
+        _t, m1, _m2 = curvature.frames(x, omega, u0, h, self.closed)
+        bend = curvature.rest_energy(x, omega, u0, h, a, k0, self.closed)
+        return {"kappa": curvature.material_curvature(x, omega, u0, h, self.closed), "kappa0": k0,
+                "director": m1, "material_angle": curvature.material_angle(x, omega, u0, h, self.closed),
+                "bending_rest": bend, "rest_energy": bend - diagnostics.bending_energy(x, h, 1.0 / a, self.closed)}
 
     def _end_loads(self, rod, p, x, omega, wf) -> dict:
         """The force on the rod at each end (a held end's: the support's

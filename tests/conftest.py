@@ -11,6 +11,7 @@ from taichirod.runtime import init_taichi
 # (`pytest -m slow`), listed by node id so that one case of a parametrised test can go alone.
 # docs/testing.md lists what each holds.
 SLOW_BY_ID = {
+    "tests/test_curvature.py::test_free_rod_relaxes_to_its_helix[rk4]",
     "tests/test_sweep.py::test_driver_killed_then_rerun_skips_finished_cases",
     "tests/test_sweep.py::test_embedded_cluster_batches_equal_plain_runs_and_rerun_recomputes_nothing",
     "tests/test_sweep.py::test_real_cluster_sweep_equals_plain_runs_bitwise",

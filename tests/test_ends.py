@@ -309,3 +309,42 @@ def test_ends_bad_input_names_the_key():
     assert "growth.rate" in err(growth={"rate": 0.1}, ends={"end_force": [0.0, 0.0, 1.0]})
     assert "ends.middle" in err(ends={"middle": "free"})
     assert "expected one of" in err(ends={"start": "glued"})
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "rk4"])
+def test_a_travelling_end_moves_its_held_nodes_exactly(integrator):
+    """ends.end_travel: a clamped end pushed in by 10 % of the length over t = 4 on an arc between
+    clamps. Its held nodes arrive at x0 + travel to 1e-12 and stop there; the start clamp does not
+    move; the edges stay at h to 1e-10; the rod takes the slack (its end-to-end distance shrinks by
+    the travel); the support's force on the rod at the travelling end points along the travel."""
+    sc = _open(41, length=1.0, rod={"shape": "arc", "arc_angle": 0.5, "perturbation": 1e-3},
+               ends={"start": "clamped", "end": "clamped", "end_travel": [-0.1, 0.0, 0.0],
+                     "end_travel_time": 4.0},
+               drag={"eta1": 2.0}, run={"integrator": integrator, "t_end": 6.0, "output_interval": 1.0})
+    sim = tr.Simulation(sc)
+    x0 = sim.x.to_numpy()[0].copy()
+    ext0 = sim.diagnostics()["extension"]
+    sim.advance_to(2.0)
+    x = sim.x.to_numpy()[0]
+    assert np.allclose(x[-2:] - x0[-2:], [-0.05, 0.0, 0.0], atol=1e-12)   # half way at half time
+    d = sim.diagnostics()
+    assert d["end_force_x1"] < 0.0                  # the clamp's force on the rod pushes along the travel
+    sim.advance_to(6.0)
+    x = sim.x.to_numpy()[0]
+    assert np.allclose(x[-2:] - x0[-2:], [-0.1, 0.0, 0.0], atol=1e-12)
+    assert np.array_equal(x[:2], x0[:2])
+    le = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    assert np.abs(le / sc.h - 1).max() < 1e-10
+    assert abs(sim.diagnostics()["extension"] - (ext0 - 0.1)) < 1e-9
+
+
+def test_travel_input_errors():
+    """A travel on a free end, without its time, or in the overdamped model names the key."""
+    base = {"rod": {"topology": "open", "shape": "arc", "arc_angle": 0.5}, "run": {"t_end": 1.0, "output_interval": 1.0}}
+    cases = [({"end": "free", "end_travel": [0.1, 0, 0], "end_travel_time": 1.0}, {}, "ends.end_travel"),
+             ({"end": "clamped", "end_travel": [0.1, 0, 0]}, {}, "ends.end_travel_time"),
+             ({"end": "pinned", "end_travel": [0.1, 0, 0], "end_travel_time": 1.0}, {"model": {"dynamics": "overdamped"}},
+              "ends.end_travel")]
+    for ends, extra, key in cases:
+        with pytest.raises(SceneError, match=key.replace(".", r"\.")):
+            tr.scene_from_dict({**base, "ends": ends, **extra})

@@ -27,7 +27,7 @@ LAYERS = {
     # 1 configuration
     "units": 1, "chain": 1, "scene": 1,
     # 2 model
-    "initial": 2, "elastic": 2, "tridiagonal": 2, "banded": 2, "contact": 2, "thermal": 2, "writhe": 2,
+    "initial": 2, "elastic": 2, "curvature": 2, "tridiagonal": 2, "banded": 2, "contact": 2, "thermal": 2, "writhe": 2,
     "diagnostics": 2, "shapes": 2, "regrid": 2,
     # the per-rod parameter rows the kernels read (from scenes and the step-size policy)
     "batch": 2,

@@ -68,13 +68,16 @@ level of a kernel they run in parallel (`begin_parallel`, `stage_parallel`,
 
 import taichi as ti
 
+from .. import curvature
 from .. import layout
 from .. import thermal
 from .arrays import INT2, SCA2, SCA3, VEC2, VEC3
 from .imex_control import begin_attempt, error_estimate, finish_attempt, stage_energy
 from .imex_terms import (DELTA, GAMMA, dilution, dminus_spin, exact_total_twist, implicit_stage, linear_bending,
                          start_frames, twist_diffusion)
+from .stage import held_velocity
 from .stage_lean import evaluate_stage_lean
+from ..tridiagonal import is_held
 
 
 @ti.func
@@ -92,9 +95,41 @@ def attempt_begin(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         wv[b, i, layout.V_VS] = v[b, i]
         ws[b, i, layout.S_WS] = omega[b, i]
         ws[b, i, layout.S_MS] = spin[b, i]
+        if ti.static(feats & layout.F_ENDS and not (feats & layout.F_OVERDAMPED)):
+            if is_held(par, b, i, n):                    # a held node moves with its end (0: it stays)
+                wv[b, i, layout.V_VS] = held_velocity(par, b, i, n)
     for b in range(b0, b1):
         if par[b, layout.P_ECHECK] > 0.0 and par[b, layout.P_RTOL] > 0.0:
             par[b, layout.P_E0] = stage_energy(wv, ws, par, b, n, closed, feats)
+        if ti.static(feats & layout.F_CURVED):
+            par[b, layout.P_THS] = 0.0
+
+
+@ti.func
+def edge0_angle(ws: ti.template(), par: ti.template(), b0, b1, s, explicit_weights: ti.template(),
+                feats: ti.template()):
+    """F_CURVED: edge 0's material angle θ̇_0 = m_0 by the explicit part of the
+    step's scheme, from the spin of the stage just evaluated: the angle at the
+    next stage (P_THS) and over the step (P_THA). ARS (`explicit_weights`
+    False): Y2 at γdt, θ = dt[δ m(yₙ) + (1−δ) m(Y2)]; thermal: the midpoint's
+    half step, or Euler's one."""
+    for b in range(b0, b1):
+        dt = par[b, layout.P_DT_TRY]
+        m = curvature.edge0_spin(ws, par, b, feats)
+        if ti.static(explicit_weights):
+            if ti.static(feats & layout.F_TMID):
+                if s == 0:
+                    par[b, layout.P_THS] = 0.5 * dt * m
+                else:
+                    par[b, layout.P_THA] = dt * m
+            else:
+                par[b, layout.P_THA] = dt * m
+        else:
+            if s == 0:
+                par[b, layout.P_THM] = m
+                par[b, layout.P_THS] = GAMMA * dt * m
+            else:
+                par[b, layout.P_THA] = dt * (DELTA * par[b, layout.P_THM] + (1.0 - DELTA) * m)
 
 
 @ti.func
@@ -141,6 +176,8 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     n = x.shape[1]
     evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)
     linear_bending(wv, par, layout.V_XS, layout.V_KX2, b0, b1, n, closed, feats)
+    if ti.static(feats & layout.F_CURVED):
+        edge0_angle(ws, par, b0, b1, s, True, feats)
     for b, i in ti.ndrange((b0, b1), n):         # I_ω (and the random twist), before S_WS, S_MS change
         if ti.static(feats & layout.F_OVERDAMPED):
             if s == 0:
@@ -153,6 +190,12 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     for b, i in ti.ndrange((b0, b1), n):
         dt = par[b, layout.P_DT_TRY]
         ew = dilution(par, b, i, n, ws[b, i, layout.S_WS], closed) + ws[b, i, layout.S_E1W]
+        tq = 0.0                    # the rest curvature's moment: explicit (inertial: in ṁ; overdamped: in ω̇)
+        if ti.static(feats & layout.F_CURVED):
+            if ti.static(feats & layout.F_OVERDAMPED):
+                ew += curvature.overdamped_twist_rate(ws, par, b, i, n, closed)
+            else:
+                tq = ws[b, i, layout.S_TQ]
         # at yₙ keep I(yₙ) for the final stage (with minus signs: V_V2 = −I_x or −I_v):
         # S_E2W = I_ω(yₙ), S_M2 = I_m(yₙ)
         if s == 0:
@@ -180,12 +223,12 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
                 wv[b, i, layout.V_XS] = x[b, i]
                 wv[b, i, layout.V_VS] = v[b, i] + 0.5 * dt * e
                 ws[b, i, layout.S_WS] = omega[b, i] + 0.5 * dt * ew
-                ws[b, i, layout.S_MS] = spin[b, i] + 0.5 * dt * ws[b, i, layout.S_NZ]
+                ws[b, i, layout.S_MS] = spin[b, i] + 0.5 * dt * (ws[b, i, layout.S_NZ] + tq)
             else:
                 wv[b, i, layout.V_XS] = x[b, i] + 0.5 * dt * v[b, i]
                 wv[b, i, layout.V_VS] = v[b, i] + dt * e - 0.5 * dt * wv[b, i, layout.V_V2]
                 ws[b, i, layout.S_WS] = omega[b, i] + dt * ew + 0.5 * dt * ws[b, i, layout.S_E2W]
-                ws[b, i, layout.S_MS] = spin[b, i] + dt * ws[b, i, layout.S_NZ] + 0.5 * dt * ws[b, i, layout.S_M2]
+                ws[b, i, layout.S_MS] = spin[b, i] + dt * (ws[b, i, layout.S_NZ] + tq) + 0.5 * dt * ws[b, i, layout.S_M2]
     implicit_stage(x, wv, ws, par, b0, b1, n, closed, feats, serial)
 
 
@@ -200,6 +243,8 @@ def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
             ws[b, i, layout.S_M2] = ws[b, i, layout.S_MS]
     evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)   # serial: `stage.evaluate_stage_lean`
     linear_bending(wv, par, layout.V_XS, layout.V_KX2, b0, b1, n, closed, feats)
+    if ti.static(feats & layout.F_CURVED):
+        edge0_angle(ws, par, b0, b1, s, False, feats)
     if ti.static(feats & layout.F_OVERDAMPED):
         for b, i in ti.ndrange((b0, b1), n):     # I_ω(Y2), before the loop below overwrites S_WS
             if s == 1:
@@ -208,6 +253,12 @@ def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
         dt = par[b, layout.P_DT_TRY]
         vs = wv[b, i, layout.V_VS]
         ew = dilution(par, b, i, n, ws[b, i, layout.S_WS], closed)
+        tq = 0.0                    # the rest curvature's moment: explicit (inertial: E_m; overdamped: in E_ω)
+        if ti.static(feats & layout.F_CURVED):
+            if ti.static(feats & layout.F_OVERDAMPED):
+                ew += curvature.overdamped_twist_rate(ws, par, b, i, n, closed)
+            else:
+                tq = ws[b, i, layout.S_TQ]
         if ti.static(feats & layout.F_OVERDAMPED):
             # ẋ = f_x; I_x = −(A/h³)DᵀDx/(ζ⊥μ); I_ω = Δ_h ω/ζ_r
             izeta = 1.0 / par[b, layout.P_ETA1]
@@ -235,6 +286,9 @@ def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
                 wv[b, i, layout.V_VS] = v[b, i] + GAMMA * dt * e
                 ws[b, i, layout.S_WS] = omega[b, i] + GAMMA * dt * ew
                 ws[b, i, layout.S_MS] = spin[b, i]
+                if ti.static(feats & layout.F_CURVED):
+                    ws[b, i, layout.S_E1M] = tq
+                    ws[b, i, layout.S_MS] = spin[b, i] + GAMMA * dt * tq
             else:
                 wv[b, i, layout.V_V2] = vs
                 ws[b, i, layout.S_E2W] = ew
@@ -246,6 +300,8 @@ def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
                 ws[b, i, layout.S_WS] = omega[b, i] + dt * (DELTA * ws[b, i, layout.S_E1W] + (1.0 - DELTA) * ew
                                                         + (1.0 - GAMMA) * i2w)
                 ws[b, i, layout.S_MS] = spin[b, i] + dt * (1.0 - GAMMA) * ws[b, i, layout.S_KM]     # I_m(Y2) = f_m(Y2)
+                if ti.static(feats & layout.F_CURVED):
+                    ws[b, i, layout.S_MS] += dt * (DELTA * ws[b, i, layout.S_E1M] + (1.0 - DELTA) * tq)
     for b in range(b0, b1):
         c = GAMMA if s == 0 else 1.0
         par[b, layout.P_H] = par[b, layout.P_H0] * ti.exp(par[b, layout.P_R] * c * par[b, layout.P_DT_TRY])

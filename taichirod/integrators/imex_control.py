@@ -6,12 +6,13 @@ decision with the next step. Every function works on rods b0..b1−1."""
 import taichi as ti
 
 from .. import banded
+from .. import curvature
 from .. import layout
 from ..elastic import curvature_binormal
 from ..grid import node_mass, valid_vertex, wrap
 from ..tridiagonal import constraint_force, free_factor, solve_lean
 from .imex_terms import DELTA, GAMMA, dminus_spin, linear_bending, twist_diffusion
-from .stage import set_clamp_spin
+from .stage import set_clamp_spin, set_clamp_velocity
 
 GROW_MAX, SHRINK_MIN = 2.0, 0.2   # the next step: at most ×2, at least ×0.2 the last
 SAFETY = 0.9                 # safety factor on the step the error estimate asks for
@@ -140,6 +141,7 @@ def begin_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spin
         par[b, layout.P_CLIP] = clip
         if ti.static(feats & layout.F_ENDS):
             set_clamp_spin(par, b, t, dt)      # a turning clamp: its mean spin over the attempt
+            set_clamp_velocity(par, b, t, dt)  # a travelling held end: its mean velocity
         par[b, layout.P_H0] = par[b, layout.P_H]
         par[b, layout.P_ACTIVE] = 1.0 if rem > 0.0 and par[b, layout.P_FAIL] == 0.0 else 0.0
 
@@ -304,3 +306,9 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
             x[b, i] = wv[b, i, layout.V_XS]
             omega[b, i] = ws[b, i, layout.S_WS]
             spin[b, i] = ws[b, i, layout.S_MS]
+    if ti.static(feats & layout.F_CURVED):       # edge 0's material director follows the step
+        for b in range(b0, b1):
+            if par[b, layout.P_ACCEPT] > 0.0:
+                curvature.commit_edge0(x, par, b)
+            else:
+                par[b, layout.P_THS] = 0.0

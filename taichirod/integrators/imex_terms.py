@@ -15,6 +15,7 @@ from .. import layout
 from ..grid import node_mass, valid_vertex, wrap
 from ..elastic import canonical_director, parallel_transport, reference_twist, reference_twist_change_from
 from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, solve_lean
+from .stage import held_velocity
 from .stage_lean import compute_edges_lean
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)     # ARS(2,2,2): the implicit stages' weight γ = 1 − 1/√2
@@ -175,6 +176,30 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
 
 
 @ti.func
+def _held_columns(wv: ti.template(), par: ti.template(), b, i, n, tau, closed: ti.template(), feats: ti.template()):
+    """[ends] A held node's velocity is known (its end's, `stage.held_velocity`):
+    its row is the identity's with that value, and a free row within the band
+    takes the held columns A_ij v_j to its right-hand side (the factored
+    matrix has those columns zeroed)."""
+    if is_held(par, b, i, n):
+        wv[b, i, layout.V_B] = held_velocity(par, b, i, n)
+    else:
+        _, beta = _motion_coeffs(par, b, tau, par[b, layout.P_H], feats)
+        for d in ti.static((-2, -1, 1, 2)):
+            j = i + d
+            if j >= 0 and j < n:
+                if is_held(par, b, j, n):
+                    lo = ti.min(i, j)
+                    a_ij = 0.0
+                    if ti.static(d == 1 or d == -1):        # −2β(v_lo + v_lo+1), v: valid vertices
+                        a_ij = -2.0 * beta * (ti.cast(valid_vertex(lo, n, closed), ti.f64)
+                                              + ti.cast(valid_vertex(lo + 1, n, closed), ti.f64))
+                    else:                                    # β v_lo+1
+                        a_ij = beta * ti.cast(valid_vertex(lo + 1, n, closed), ti.f64)
+                    wv[b, i, layout.V_B] -= a_ij * held_velocity(par, b, j, n)
+
+
+@ti.func
 def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
                  feats: ti.template()):
     """(x, v) = (x*, v*) + τ I(x, v): in x* (V_XS), v* (V_VS) and (A/h³)DᵀDx*/μ
@@ -190,6 +215,8 @@ def solve_motion(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b
             wv[b, i, layout.V_B] = mu * (wv[b, i, layout.V_VS] - tau * wv[b, i, layout.V_KX2])
         if ti.static(feats & layout.F_ENDS):
             wv[b, i, layout.V_B] *= free_factor(par, b, i, n, feats)
+            if ti.static(not (feats & layout.F_OVERDAMPED)):
+                _held_columns(wv, par, b, i, n, tau, closed, feats)
     for b in range(b0, b1):
         banded.solve(ws, wv, layout.V_B, b, n, layout.S_XD, layout.S_XL1, layout.S_XL2)
         if ti.static(closed):

@@ -22,9 +22,11 @@ turns imposed are exact; the rod time P_T is kept for it.
 
 import taichi as ti
 
+from .. import curvature
 from .. import layout
+from ..tridiagonal import is_held
 from .arrays import INT2, SCA2, SCA3, VEC2, VEC3
-from .stage import evaluate_stage, load_stage, project_state, set_clamp_spin
+from .stage import evaluate_stage, held_velocity, load_stage, project_state, set_clamp_spin, set_clamp_velocity
 
 
 @ti.func
@@ -44,8 +46,19 @@ def rk4_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
         if first:
             for b in range(b0, b1):
                 set_clamp_spin(par, b, par[b, layout.P_T], dt)
+                set_clamp_velocity(par, b, par[b, layout.P_T], dt)
+            for b, i in ti.ndrange((b0, b1), n):       # a held node moves with its end (0: it stays)
+                if is_held(par, b, i, n):
+                    v[b, i] = held_velocity(par, b, i, n)
+    if ti.static(feats & layout.F_CURVED):       # edge 0's material angle: θ_s = θₙ + c dt m_0 of the last stage
+        for b in range(b0, b1):
+            par[b, layout.P_THS] = 0.0 if first else c * dt * curvature.edge0_spin(ws, par, b, feats)
     load_stage(x, v, omega, spin, wv, ws, b0, b1, n, c * dt, first)
     evaluate_stage(wv, ws, par, cells, b0, b1, n, c * dt, closed, feats)
+    if ti.static(feats & layout.F_CURVED):       # … and its step, Σ w_s dt m_0 of the stages
+        for b in range(b0, b1):
+            keep = 0.0 if first else 1.0
+            par[b, layout.P_THA] = keep * par[b, layout.P_THA] + w * dt * curvature.edge0_spin(ws, par, b, feats)
     for b, i in ti.ndrange((b0, b1), n):
         keep = 0.0 if first else 1.0
         wv[b, i, layout.V_AX] = keep * wv[b, i, layout.V_AX] + w * wv[b, i, layout.V_KX]
@@ -79,6 +92,9 @@ def rk4_finish(x: ti.template(), v: ti.template(), omega: ti.template(), spin: t
             else:
                 omega[b, n - 1] = par[b, layout.P_WEND1]
     project_state(x, v, omega, wv, ws, par, b0, b1, n, closed, feats)
+    if ti.static(feats & layout.F_CURVED):
+        for b in range(b0, b1):
+            curvature.commit_edge0(x, par, b)
 
 
 @ti.kernel

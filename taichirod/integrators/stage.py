@@ -23,6 +23,7 @@ serially (see `rk4`).
 import taichi as ti
 
 from .. import contact
+from .. import curvature
 from .. import layout
 from ..elastic import curvature_binormal, geometric_twist_rate, vertex_gradients
 from ..grid import node_mass
@@ -76,6 +77,30 @@ def set_clamp_spin(par: ti.template(), b, t, dt):
         rate = par[b, layout.P_DRATE0 + k]
         stop = par[b, layout.P_DSTOP0 + k]
         par[b, layout.P_DOM0 + k] = rate * (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, TINY_STEP)
+
+
+@ti.func
+def set_clamp_velocity(par: ti.template(), b, t, dt):
+    """[ends] A travelling held end's mean velocity over the step from t to
+    t + dt, into P_VC0, P_VC1: V·(min(t + dt, t_stop) − min(t, t_stop))/dt, so
+    that the displacement each step makes is exact (0 once it has arrived)."""
+    for k in ti.static(range(2)):
+        stop = par[b, layout.P_TRSTOP0 + k]
+        f = (ti.min(t + dt, stop) - ti.min(t, stop)) / ti.max(dt, TINY_STEP)
+        for c in ti.static(range(3)):
+            par[b, layout.P_VC0 + 3 * k + c] = f * par[b, layout.P_TRV0 + 3 * k + c]
+
+
+@ti.func
+def held_velocity(par: ti.template(), b, i, n):
+    """[ends] The velocity of held node i over the step (P_VC0 at the start's held
+    nodes, P_VC1 at the end's; 0 at a free node)."""
+    u = ti.Vector([0.0, 0.0, 0.0])
+    if ti.cast(i, ti.f64) < par[b, layout.P_HOLD0]:
+        u = ti.Vector([par[b, layout.P_VC0], par[b, layout.P_VC0 + 1], par[b, layout.P_VC0 + 2]])
+    elif ti.cast(n - 1 - i, ti.f64) < par[b, layout.P_HOLD1]:
+        u = ti.Vector([par[b, layout.P_VC1], par[b, layout.P_VC1 + 1], par[b, layout.P_VC1 + 2]])
+    return u
 
 
 @ti.func
@@ -141,8 +166,12 @@ def drag_and_load(wv: ti.template(), par: ti.template(), b, i, n, mu, vel, close
 @ti.func
 def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: ti.template(),
                    feats: ti.template()):
-    """Vertex gradients → edge gradients → node forces q (no tension)."""
+    """Vertex gradients → edge gradients → node forces q (no tension).
+    F_CURVED: the rest curvature's frames, c̄ and moments first (`curvature`)."""
     ne = n if ti.static(closed) else n - 1
+    if ti.static(feats & layout.F_CURVED):
+        for b in range(b0, b1):
+            curvature.rest_terms(wv, ws, par, b, n, stage_h(par, b, cdt), closed)
     for b, i in ti.ndrange((b0, b1), n):
         kb = ti.Vector([0.0, 0.0, 0.0])
         g0 = ti.Vector([0.0, 0.0, 0.0])
@@ -155,7 +184,10 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
             e0 = ws[b, im, layout.S_L] * wv[b, im, layout.V_T]
             e1 = ws[b, i, layout.S_L] * wv[b, i, layout.V_T]
             excess = ws[b, i, layout.S_WS] - par[b, layout.P_OMEGA0]
-            kb, g0, g1 = vertex_gradients(e0, e1, h, par[b, layout.P_GINV], excess)
+            cb = ti.Vector([0.0, 0.0, 0.0])
+            if ti.static(feats & layout.F_CURVED):
+                cb = wv[b, i, layout.V_CB]
+            kb, g0, g1 = vertex_gradients(e0, e1, h, par[b, layout.P_GINV], excess, cb)
             de0 = wv[b, i, layout.V_VS] - wv[b, im, layout.V_VS]
             de1 = wv[b, ip, layout.V_VS] - wv[b, i, layout.V_VS]
             geo = geometric_twist_rate(kb, e0, e1, de0, de1, h)
@@ -237,10 +269,14 @@ def twist_rates(ws: ti.template(), par: ti.template(), b0, b1, n, cdt, closed: t
                 if j + 1 == n - 1 and not tw1:
                     w1 = par[b, layout.P_WEND1]
                 km = (w1 - w0) / h - par[b, layout.P_ETA2] * ws[b, j, layout.S_MS]
+                if ti.static(feats & layout.F_CURVED):
+                    km += ws[b, j, layout.S_TQ]
                 if (j == 0 and tw0) or (j == ne - 1 and tw1):
                     km = 0.0
         elif ti.static(closed) or j < ne:
             km = (ws[b, (j + 1) % n, layout.S_WS] - ws[b, j, layout.S_WS]) / h - par[b, layout.P_ETA2] * ws[b, j, layout.S_MS]
+            if ti.static(feats & layout.F_CURVED):
+                km += ws[b, j, layout.S_TQ]
         ws[b, j, layout.S_KM] = km
         kw = 0.0
         if ti.static(feats & layout.F_ENDS and not closed):

@@ -18,6 +18,7 @@ level, costs an integer division per node. Same arithmetic either way.
 import taichi as ti
 
 from .. import contact
+from .. import curvature
 from .. import layout
 from .. import thermal
 from ..grid import inv_mass, wrap
@@ -66,6 +67,8 @@ def twist_rates_lean(ws: ti.template(), par: ti.template(), b, j, n, closed: ti.
     km = 0.0
     if ti.static(closed) or j < ne:
         dw = (ws[b, wrap(j + 1, n, closed), layout.S_WS] - ws[b, j, layout.S_WS]) * ih
+        if ti.static(feats & layout.F_CURVED and feats & layout.F_OVERDAMPED):
+            dw += ws[b, j, layout.S_TQ]          # (inertial: the implicit integrator adds it explicitly)
         if ti.static(feats & layout.F_OVERDAMPED):
             km = dw / par[b, layout.P_ZROT]
         else:
@@ -78,7 +81,10 @@ def twist_rates_lean(ws: ti.template(), par: ti.template(), b, j, n, closed: ti.
         mm = 0.0
         if ti.static(feats & layout.F_OVERDAMPED):
             m = km                                                          # j < ne here
-            mm = (ws[b, j, layout.S_WS] - ws[b, jm, layout.S_WS]) * ih / par[b, layout.P_ZROT]   # ṁ_{j−1}
+            dwm = (ws[b, j, layout.S_WS] - ws[b, jm, layout.S_WS]) * ih
+            if ti.static(feats & layout.F_CURVED):
+                dwm += ws[b, jm, layout.S_TQ]
+            mm = dwm / par[b, layout.P_ZROT]   # m_{j−1}
         else:
             m = ws[b, j, layout.S_MS]
             mm = ws[b, jm, layout.S_MS]
@@ -87,7 +93,8 @@ def twist_rates_lean(ws: ti.template(), par: ti.template(), b, j, n, closed: ti.
 
 
 @ti.func
-def _vertex_grads(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template()):
+def _vertex_grads(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
+                  feats: ti.template()):
     """Vertex i: the bending + twist-coupling gradients (∂E/∂e_{i−1}, ∂E/∂e_i)
     (0 at an open rod's end vertices)."""
     g0 = ti.Vector([0.0, 0.0, 0.0])
@@ -97,21 +104,26 @@ def _vertex_grads(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i
         xi = wv[b, i, layout.V_XS]
         e0 = xi - wv[b, im, layout.V_XS]                  # the edge vectors again (`_edge_lean`'s e)
         e1 = wv[b, wrap(i + 1, n, closed), layout.V_XS] - xi
-        g0, g1 = _vertex_grads_from(ws, par, b, i, e0, e1, ws[b, im, layout.S_L], ws[b, i, layout.S_L], ws[b, im, layout.S_IL],
-                                    ws[b, i, layout.S_IL])
+        g0, g1 = _vertex_grads_from(wv, ws, par, b, i, e0, e1, ws[b, im, layout.S_L], ws[b, i, layout.S_L],
+                                    ws[b, im, layout.S_IL], ws[b, i, layout.S_IL], feats)
     return g0, g1
 
 
 @ti.func
-def _vertex_grads_from(ws: ti.template(), par: ti.template(), b, i, e0, e1, l0, l1, il0, il1):
-    """`_vertex_grads` of an inner vertex from its edges (e, l, 1/l)."""
+def _vertex_grads_from(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, e0, e1, l0, l1, il0, il1,
+                       feats: ti.template()):
+    """`_vertex_grads` of an inner vertex from its edges (e, l, 1/l).
+    F_CURVED: κb − c̄ in the bending part (`elastic.vertex_gradients`)."""
     ih = par[b, layout.P_IH]
     iden = 1.0 / (l0 * l1 + e0.dot(e1))
     kb = 2.0 * iden * e0.cross(e1)
-    k2 = kb.dot(kb)
+    ke = kb
+    if ti.static(feats & layout.F_CURVED):
+        ke = kb - wv[b, i, layout.V_CB]
+    k2 = kb.dot(ke)
     sc = par[b, layout.P_GINV] * ih * iden
-    g0 = sc * (2.0 * e1.cross(kb) - k2 * ((l1 * il0) * e0 + e1))
-    g1 = sc * (2.0 * kb.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
+    g0 = sc * (2.0 * e1.cross(ke) - k2 * ((l1 * il0) * e0 + e1))
+    g1 = sc * (2.0 * ke.cross(e0) - k2 * ((l0 * il1) * e1 + e0))
     half = 0.5 * (ws[b, i, layout.S_WS] - par[b, layout.P_OMEGA0])
     g0 += (half * il0) * kb
     g1 += (half * il1) * kb
@@ -122,7 +134,7 @@ def _vertex_grads_from(ws: ti.template(), par: ti.template(), b, i, e0, e1, l0, 
 def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
                  feats: ti.template()):
     """Vertex i: G0, G1 (`_vertex_grads`) and the twist rates, stored."""
-    g0, g1 = _vertex_grads(wv, ws, par, b, i, n, closed)
+    g0, g1 = _vertex_grads(wv, ws, par, b, i, n, closed, feats)
     wv[b, i, layout.V_G0] = g0
     wv[b, i, layout.V_G1] = g1
     km, kw = twist_rates_lean(ws, par, b, i, n, closed, feats)
@@ -219,7 +231,7 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
         eb, lb, ilb, tb = _edge_lean(wv, ws, b, n - 1, n, closed)
         _e0, _l0, _il0, t0 = _edge_lean(wv, ws, b, 0, n, closed)
         _e1, _l1, _il1, t1 = _edge_lean(wv, ws, b, 1, n, closed)
-        _g0, gl1 = _vertex_grads_from(ws, par, b, n - 1, ea, eb, la, lb, ila, ilb)
+        _g0, gl1 = _vertex_grads_from(wv, ws, par, b, n - 1, ea, eb, la, lb, ila, ilb, feats)
         pp1 = gl1
         em, lm, ilm, tm = eb, lb, ilb, tb
         d_last, c_last = row_t(wv, par, b, ne - 1, tb, t0, n, closed, feats)      # a_0 = c_{n−1}
@@ -246,7 +258,7 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
         g0 = zero
         g1 = zero
         if ti.static(closed) or (i > 0 and i < n - 1):
-            g0, g1 = _vertex_grads_from(ws, par, b, i, em, e1, lm, l1, ilm, il1)
+            g0, g1 = _vertex_grads_from(wv, ws, par, b, i, em, e1, lm, l1, ilm, il1, feats)
         if i == 0:
             first0 = g0
         else:
@@ -454,9 +466,16 @@ def evaluate_stage_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
     if ti.static(serial):             # the edges and the factorisation in the elastic sweep
         for b in range(b0, b1):
             par[b, layout.P_IH] = 1.0 / par[b, layout.P_H]
+            if ti.static(feats & layout.F_CURVED):       # the frames need the tangents first
+                for j in range(n if ti.static(closed) else n - 1):
+                    _edge_lean(wv, ws, b, j, n, closed)
+                curvature.rest_terms(wv, ws, par, b, n, par[b, layout.P_H], closed)
         elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats, serial)
     else:
         compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
+        if ti.static(feats & layout.F_CURVED):
+            for b in range(b0, b1):
+                curvature.rest_terms(wv, ws, par, b, n, par[b, layout.P_H], closed)
         elastic_forces_lean(wv, ws, par, b0, b1, n, closed, feats)
     if ti.static(feats & layout.F_THERMAL):          # the step's random forces and the Fixman force
         thermal.thermal_forces(wv, ws, par, b0, b1, n, closed, feats)

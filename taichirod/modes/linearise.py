@@ -120,6 +120,7 @@ class _Rhs:
         if sc.thermal.kT > 0.0:
             sc = with_values(sc, {"thermal.kT": 0.0})
         self.overdamped = sc.overdamped
+        self.curved = bool(sim.feats & layout.F_CURVED)
         self.closed = sim.closed
         self.n = sim.n
         self.ne = self.n if self.closed else self.n - 1
@@ -128,18 +129,21 @@ class _Rhs:
         par = np.tile(sim._par_numpy()[0], (batch, 1))
         par[:, layout.P_KT] = 0.0
         self.ens._set_par(par)
+        self.par = par
         self.h = float(par[0, layout.P_H])
         self.ens.set_state(x=np.zeros((batch, self.n, 3)) + sim.x.to_numpy()[:1])   # allocate at this n
         self.calls = 0
 
-    # packing: inertial (x, v, ω, m[:ne]); overdamped (x, ω)
+    # packing: inertial (x, v, ω, m[:ne]); overdamped (x, ω); a curved rod adds edge 0's material
+    # angle θ (from the base state's director, carried to the state's tangent: `curvature`)
     def dim(self) -> int:
-        return 3 * self.n + self.n if self.overdamped else 6 * self.n + self.n + self.ne
+        return (3 * self.n + self.n if self.overdamped else 6 * self.n + self.n + self.ne) + int(self.curved)
 
     def pack(self, x, v, omega, spin) -> np.ndarray:
+        extra = [np.zeros(1)] if self.curved else []
         if self.overdamped:
-            return np.concatenate([np.ravel(x), omega])
-        return np.concatenate([np.ravel(x), np.ravel(v), omega, spin[:self.ne]])
+            return np.concatenate([np.ravel(x), omega] + extra)
+        return np.concatenate([np.ravel(x), np.ravel(v), omega, spin[:self.ne]] + extra)
 
     def unpack(self, y: np.ndarray):
         """(x, v, omega, spin) of state vectors y (..., dim); v, spin None when overdamped."""
@@ -164,6 +168,10 @@ class _Rhs:
         Yp = np.concatenate([Y, np.repeat(Y[:1], self.B - k, axis=0)]) if k < self.B else Y
         x, v, om, sp = self.unpack(Yp)
         e = self.ens
+        if self.curved:                        # the material angle: the stage's turn of edge 0
+            par = self.par.copy()
+            par[:, layout.P_THS] = Yp[:, -1]
+            e._set_par(par)
         e.x.from_numpy(np.ascontiguousarray(x))
         e.omega.from_numpy(np.ascontiguousarray(om))
         args = (e.x, e.v, e.omega, e.spin, e.wv, e.ws, e.par, e.cells, e.closed, e.feats)
@@ -174,8 +182,10 @@ class _Rhs:
             with lean_compile():
                 stage_lean.evaluate_overdamped(*args)
             xd = e.v.to_numpy()
-            wd = e.ws.to_numpy()[:, :, layout.S_KW] + geometric_rate(x, xd, self.h, self.closed)
-            return np.concatenate([xd.reshape(self.B, -1), wd], axis=1)[:k]
+            ws = e.ws.to_numpy()
+            wd = ws[:, :, layout.S_KW] + geometric_rate(x, xd, self.h, self.closed)
+            extra = [self._angle_rate(ws[:, 0, layout.S_KM])] if self.curved else []
+            return np.concatenate([xd.reshape(self.B, -1), wd] + extra, axis=1)[:k]
         e.v.from_numpy(np.ascontiguousarray(v))
         spin = np.zeros((self.B, self.n))
         spin[:, :self.ne] = sp
@@ -183,8 +193,15 @@ class _Rhs:
         stage.evaluate(*args)                   # the RK4 stage: evaluate_stage
         wv = e.wv.to_numpy()
         ws = e.ws.to_numpy()
+        extra = [self._angle_rate(sp[:, 0])] if self.curved else []
         return np.concatenate([wv[:, :, layout.V_KX].reshape(self.B, -1), wv[:, :, layout.V_KV].reshape(self.B, -1),
-                               ws[:, :, layout.S_KW], ws[:, :self.ne, layout.S_KM]], axis=1)[:k]
+                               ws[:, :, layout.S_KW], ws[:, :self.ne, layout.S_KM]] + extra, axis=1)[:k]
+
+    def _angle_rate(self, m0: np.ndarray) -> np.ndarray:
+        """θ̇ = m_0, edge 0's spin (0 at a turned start: its clamp holds it), as a column."""
+        if not self.closed and self.par[0, layout.P_TWC0] > 0:
+            m0 = np.zeros_like(m0)
+        return m0[:, None]
 
 
 def _edges(x, closed):
@@ -269,6 +286,10 @@ def constraint_jacobian(rhs: _Rhs, y: np.ndarray, par: np.ndarray) -> np.ndarray
                     r = np.zeros(dim)
                     r[m0 + j] = 1.0
                     rows.append(r)
+        if rhs.curved and turn0:                          # … and holds edge 0's material angle
+            r = np.zeros(dim)
+            r[dim - 1] = 1.0
+            rows.append(r)
     else:                                                 # dLk = (1/2π)(Σ h δω − Σ κb·(δe⁰/2l⁰ + δe¹/2l¹))
         r = np.zeros(dim)
         r[w0:w0 + n] = rhs.h
@@ -316,28 +337,34 @@ def symmetry_generators(rhs: _Rhs, y: np.ndarray, par: np.ndarray, scene: Scene)
         d = np.zeros((n, 3))
         d[:, k] = 1.0
         rigid.append((f"translation {'xyz'[k]}", d))
+    turn_of = {}                                  # a rotation's turn of edge 0's material frame: a·t_0
+    t0 = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
     for axis in _rotation_axes(par, held, n):
         big = np.flatnonzero(np.abs(axis) > 1e-12)
         rigid.append((f"rotation about {'xyz'[big[0]]}" if len(big) == 1 else "rotation", np.cross(axis, x - c)))
-    fields = [(nm, d) for nm, d in rigid]
+        turn_of[len(rigid) - 1] = float(axis @ t0)
+    fields = [(nm, d, turn_of.get(k, 0.0)) for k, (nm, d) in enumerate(rigid)]
     if held:
         # rigid motions that keep the held nodes fixed: the null space of their displacement
         R = np.stack([d[held].ravel() for _, d in rigid], axis=1)
         u, s, vt = np.linalg.svd(R)
         rank = int(np.sum(s > 1e-10 * max(1.0, s.max(initial=0.0))))
         coeff = vt[rank:].T
-        fields = [("rigid motion about the held nodes", sum(coeff[a, k] * rigid[a][1] for a in range(len(rigid))))
+        fields = [("rigid motion about the held nodes", sum(coeff[a, k] * rigid[a][1] for a in range(len(rigid))),
+                   sum(coeff[a, k] * turn_of.get(a, 0.0) for a in range(len(rigid))))
                   for k in range(coeff.shape[1])]
     gens = []
-    for nm, d in fields:
+    for nm, d, turn in fields:
         g = np.zeros(dim)
         g[:3 * n] = d.ravel()
+        if rhs.curved:
+            g[dim - 1] = turn
         gens.append((nm, g))
         if not rhs.overdamped and scene.drag.eta1 == 0.0:
             gv = np.zeros(dim)
             gv[3 * n:6 * n] = d.ravel()
             gens.append((nm + " (velocity)", gv))
-    if not rhs.overdamped and scene.drag.eta2 == 0.0 and not (turn0 or turn1):
+    if not rhs.overdamped and scene.drag.eta2 == 0.0 and not (turn0 or turn1) and not rhs.curved:
         g = np.zeros(dim)
         g[7 * n:7 * n + rhs.ne] = 1.0
         gens.append(("spin", g))
@@ -397,7 +424,11 @@ def _evaluator(sim, batch: int) -> _Rhs:
     par = np.tile(sim._par_numpy()[0], (batch, 1))
     par[:, layout.P_KT] = 0.0
     rhs.ens._set_par(par)
+    rhs.par = par
     rhs.h = float(par[0, layout.P_H])
+    if rhs.curved:                   # this scene's rest curvature into the reused rods' slots
+        rhs.ens.scenes = [sim.scene] * batch
+        rhs.ens._fill_rest_curvature()
     return rhs
 
 

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..chain import matched_bending_stiffness
 from .schema import AUTO, SCHEMA
 from .toml import toml_value
@@ -94,6 +96,21 @@ class Scene:
         if self.thermal.match_persistence and self.thermal.kT > 0.0:
             return matched_bending_stiffness(a / self.thermal.kT, self.h, self.thermal.kT)
         return a
+
+    @property
+    def curved(self) -> bool:
+        """Whether the rod has a rest curvature (material.kappa0 or material.kappa0_table)."""
+        m = self.material
+        return m.kappa0_table is not None or m.kappa0 != (0.0, 0.0)
+
+    def rest_curvature(self, fraction) -> "np.ndarray":
+        """(κ0₁, κ0₂) at material fractions s/L (an array), shape (len, 2)."""
+        f = np.asarray(fraction, dtype=float)
+        table = self.material.kappa0_table
+        if table is None:
+            return np.tile(np.asarray(self.material.kappa0, dtype=float), (f.size, 1))
+        rows = np.asarray(table, dtype=float)
+        return np.stack([np.interp(f, rows[:, 0], rows[:, c]) for c in (1, 2)], axis=1)
 
     @property
     def contact_radius(self) -> float:

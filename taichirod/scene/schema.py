@@ -63,6 +63,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "material": {
         "gamma": Key("float", 1.0, "Γ = C/A, twist over bending stiffness", _pos, "> 0"),
         "omega0": Key("float", 0.0, "intrinsic twist density ω0"),
+        "kappa0": Key("vec2", (0.0, 0.0), "rest curvature [κ0₁, κ0₂] in the material frame, per unit length, "
+                      "uniform along the rod: at rest the centreline bends towards κ0₁·m1 + κ0₂·m2 (with ω0: a "
+                      "helix of curvature |κ0| and torsion ω0)"),
+        "kappa0_table": Key("table3", None, "rest curvature along the rod instead of kappa0: rows [s/L, κ0₁, κ0₂] "
+                            "with s/L rising from 0 to 1, linear between rows (s/L is the material fraction: "
+                            "growth stretches the pattern with the rod)"),
     },
     "twist": {
         "total": Key("float", None, "Tw at t = 0 in turns (closed rods; open rods start at ω0 unless set)"),
@@ -97,6 +103,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
            for w in ("start", "end")},
         **{f"{w}_turn_rate": Key("float", 0.0, f"turns per time unit of the {w} for the whole run (instead of "
                                  f"{w}_turns)") for w in ("start", "end")},
+        **{f"{w}_travel": Key("vec3", (0.0, 0.0, 0.0), f"pinned or clamped {w}: displacement [dx, dy, dz] of the "
+                              f"held nodes, made at a constant velocity over {w}_travel_time (a clamp keeps its "
+                              "tangent and rotation; inertial model)") for w in ("start", "end")},
+        **{f"{w}_travel_time": Key("float", None, f"the time over which {w}_travel is made", _pos, "> 0")
+           for w in ("start", "end")},
     },
     "thermal": {
         "kT": Key("float", 0.0, "thermal energy in the scene's energy unit (C = 1: the bending persistence length is "
@@ -169,5 +180,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
 
 def _type_name(kind: str) -> str:
     return {"int": "an integer", "float": "a number", "str": "a string", "bool": "true or false",
-            "float_or_auto": "a number or \"auto\"", "vec3": "a list of 3 numbers",
+            "float_or_auto": "a number or \"auto\"", "vec3": "a list of 3 numbers", "vec2": "a list of 2 numbers",
+            "table3": "a list of rows [s/L, κ0₁, κ0₂] (at least 2, s/L rising from 0 to 1)",
             "quantity": "a quantity with a unit (e.g. \"50 nm\")"}[kind]

@@ -26,8 +26,11 @@ def _coerce(path: str, spec: Key, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, (str, int, float)):
             raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
         return value
-    if kind == "vec3":
-        if (not isinstance(value, (list, tuple)) or len(value) != 3
+    if kind == "table3":
+        return _table3(path, value)
+    if kind in ("vec3", "vec2"):
+        size = 3 if kind == "vec3" else 2
+        if (not isinstance(value, (list, tuple)) or len(value) != size
                 or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in value)):
             raise SceneError(path, f"expected {_type_name(kind)}, got {value!r}")
         return tuple(float(c) for c in value)
@@ -58,6 +61,20 @@ def _coerce(path: str, spec: Key, value: Any) -> Any:
     if spec.check is not None and not spec.check(value):
         raise SceneError(path, f"expected {spec.expect}, got {_short(value)}")
     return value
+
+
+def _table3(path: str, value) -> tuple:
+    """Rows [s/L, a, b]: at least two, finite numbers, s/L strictly rising from 0 to 1."""
+    def number(c):
+        return not isinstance(c, bool) and isinstance(c, (int, float)) and math.isfinite(c)
+    if (not isinstance(value, (list, tuple)) or len(value) < 2
+            or any(not isinstance(r, (list, tuple)) or len(r) != 3 or not all(number(c) for c in r) for r in value)):
+        raise SceneError(path, f"expected {_type_name('table3')}, got {_short(value)}")
+    rows = tuple(tuple(float(c) for c in r) for r in value)
+    s = [r[0] for r in rows]
+    if s[0] != 0.0 or s[-1] != 1.0 or any(b <= a for a, b in zip(s, s[1:])):
+        raise SceneError(path, f"expected s/L rising strictly from 0 to 1 in the first column, got {s}")
+    return rows
 
 
 def _short(value) -> str:
@@ -160,6 +177,15 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
         return scene
     _check_ends(scene, resolved, bad)
     _check_thermal(scene, bad)
+    if scene.material.kappa0_table is not None and scene.material.kappa0 != (0.0, 0.0):
+        bad("material.kappa0_table", "expected either material.kappa0 or material.kappa0_table, got both")
+    elif scene.curved:
+        key = "material.kappa0_table" if scene.material.kappa0_table is not None else "material.kappa0"
+        rows = scene.material.kappa0_table or ((0.0,) + tuple(scene.material.kappa0),)
+        k_max = max(math.hypot(r[1], r[2]) for r in rows)
+        if not k_max * scene.h <= 1.0:
+            bad(key, f"expected |κ0|·h <= 1 (at most a radian of rest curvature per edge, h = {scene.h:.4g}): "
+                     f"use more rod.nodes or a smaller curvature, got |κ0| = {k_max:.4g}")
     if scene.overdamped and run["integrator"] == "rk4":
         bad("run.integrator", "expected \"implicit\" for model.dynamics = \"overdamped\" (explicit overdamped "
                               "bending needs dt ∝ h⁴)")
@@ -212,6 +238,14 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
         if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_rate"] != 0.0:
             bad(f"ends.{w}_turn_rate", f"expected either ends.{w}_turns (with ends.{w}_turn_time) or "
                                        f"ends.{w}_turn_rate, not both")
+        if any(c != 0.0 for c in ends[f"{w}_travel"]):
+            if kind == "free":
+                bad(f"ends.{w}_travel", f"only applies to a held end (ends.{w} = \"pinned\" or \"clamped\"), got "
+                                        f"ends.{w} = \"free\" (a free end moves under ends.{w}_force)")
+            if ends[f"{w}_travel_time"] is None:
+                bad(f"ends.{w}_travel_time", f"expected a time > 0 over which ends.{w}_travel is made")
+            if scene.overdamped:
+                bad(f"ends.{w}_travel", "expected model.dynamics = \"inertial\" for a travelling end")
         if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_time"] is None:
             bad(f"ends.{w}_turn_time", f"expected a time > 0 over which the {ends[f'{w}_turns']:g} turns of "
                                        f"ends.{w}_turns are made")
