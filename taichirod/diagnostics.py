@@ -13,7 +13,10 @@ at its start (0) and end (1): a held end's reaction, a free end's applied
 load), end_moment0/1 (the twisting moment C(ω − ω0) at each end), extension
 (end-to-end distance, between the clamp points of clamped ends); NaN on closed rods; kappa1, kappa2 (the mean
 material-frame curvature components over the vertices) and rest_energy (what the rest curvature adds to the
-bending energy, which is then taken about κ0), NaN and 0 on rods without a rest curvature. With the start clamped, Wr is
+bending energy, which is then taken about κ0), NaN and 0 on rods without a rest curvature; extension_force (the
+end-to-end vector along the applied end force: a tether's extension; NaN without one). A [physical] scene adds the
+same quantities in the units their names carry: t_us, energy_kT, bending_kT, twist_kT, contact_energy_kT,
+end_force_*_pN, end_moment*_pNnm, extension_nm, extension_force_nm (NaN otherwise). With the start clamped, Wr is
 Fuller's writhe relative to the start clamp's tangent and Lk = Tw + Wr (a
 topological invariant while the far end's tangent is held too).
 """
@@ -29,7 +32,11 @@ from .writhe import fuller_writhe, writhe
 COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
            "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected", "t_s", "length_m",
            "end_force_x0", "end_force_y0", "end_force_z0", "end_force_x1", "end_force_y1", "end_force_z1",
-           "end_moment0", "end_moment1", "extension", "kappa1", "kappa2", "rest_energy")
+           "end_moment0", "end_moment1", "extension", "kappa1", "kappa2", "rest_energy", "extension_force",
+           # a [physical] scene's columns in the units their names carry (NaN otherwise)
+           "t_us", "energy_kT", "bending_kT", "twist_kT", "contact_energy_kT",
+           "end_force_x0_pN", "end_force_y0_pN", "end_force_z0_pN", "end_force_x1_pN", "end_force_y1_pN",
+           "end_force_z1_pN", "end_moment0_pNnm", "end_moment1_pNnm", "extension_nm", "extension_force_nm")
 
 
 def edges(x: np.ndarray, closed: bool) -> np.ndarray:
@@ -171,6 +178,24 @@ def min_distance(x, excl: int, closed: bool) -> float:
     return best
 
 
+def physical_columns(d: dict, units) -> dict:
+    """The [physical] columns of a row `d` of model-unit columns (NaN without `units`)."""
+    u = units
+    energy = (u.energy_J / u.kT_J) if u is not None else math.nan       # kT per energy unit C/ℓ
+    out = {"t_us": d["t"] * u.time_s * 1e6 if u is not None else math.nan}
+    for c in ("energy", "bending", "twist", "contact_energy"):
+        out[f"{c}_kT"] = d[c] * energy
+    force = u.force_N * 1e12 if u is not None else math.nan
+    for k in range(2):
+        for c in "xyz":
+            out[f"end_force_{c}{k}_pN"] = d[f"end_force_{c}{k}"] * force
+        out[f"end_moment{k}_pNnm"] = d[f"end_moment{k}"] * (u.energy_J * 1e21 if u is not None else math.nan)
+    nm = u.length_m * 1e9 if u is not None else math.nan
+    out["extension_nm"] = d["extension"] * nm
+    out["extension_force_nm"] = d["extension_force"] * nm
+    return out
+
+
 def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: bool = False, units=None) -> dict:
     """All diagnostics columns of a snapshot (see `Simulation.snapshot`).
     Overdamped rods have no kinetic or spin energy (0); `units` (a
@@ -211,4 +236,6 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
     d["kappa1"] = float(np.mean(kappa[inner, 0])) if kappa is not None else math.nan
     d["kappa2"] = float(np.mean(kappa[inner, 1])) if kappa is not None else math.nan
     d["rest_energy"] = float(snap.get("rest_energy", 0.0))
+    d["extension_force"] = float(snap.get("extension_force", math.nan))
+    d.update(physical_columns(d, units))
     return {k: d[k] for k in COLUMNS}

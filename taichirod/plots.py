@@ -98,11 +98,26 @@ def _save(fig, path: Path, dpi: int, metadata: dict | None = None) -> Path:
     return path
 
 
+def _physical(d: dict) -> bool:
+    """Whether the rows carry a [physical] scene's columns (t_us finite)."""
+    return "t_us" in d and len(d["t_us"]) > 0 and bool(np.all(np.isfinite(d["t_us"])))
+
+
+def _time_axis(d: dict):
+    """(times, axis label): µs for a [physical] scene, else the model's time unit."""
+    return (d["t_us"], "t (µs)") if _physical(d) else (d["t"], "t")
+
+
 def plot_energy(d: dict, path: Path, dpi: int = 120) -> Path:
-    t = d["t"]
+    t, t_label = _time_axis(d)
     cols = [c for c in ENERGY_COLUMNS if c in d and (c != "contact_energy" or np.any(np.abs(d[c]) > 0))]
     if not cols:
         raise UserError("diagnostics.csv has none of the energy columns " + ", ".join(ENERGY_COLUMNS))
+    unit = ""
+    if _physical(d) and all(f"{c}_kT" in d for c in cols if c in ("energy", "bending", "twist", "contact_energy")):
+        d = {**d, **{c: d[f"{c}_kT"] for c in cols if f"{c}_kT" in d}}
+        cols = [c for c in cols if f"{c}_kT" in d]
+        unit = " (kT)"
     fig = _figure(7.0, 6.0)
     a, b = fig.subplots(2, 1, sharex=True)
     for c in cols:
@@ -112,12 +127,12 @@ def plot_energy(d: dict, path: Path, dpi: int = 120) -> Path:
         y = np.where(d[c] > 0, d[c], np.nan)
         if np.any(np.isfinite(y)):
             b.semilogy(t, y, label=label, **style)
-    a.set_ylabel("energy")
+    a.set_ylabel("energy" + unit)
     a.set_title("energy components")
     a.legend(fontsize="small", ncol=3)
     a.grid(alpha=0.3)
-    b.set_ylabel("energy (log scale)")
-    b.set_xlabel("t")
+    b.set_ylabel(f"energy{unit} (log scale)")
+    b.set_xlabel(t_label)
     b.grid(alpha=0.3, which="both")
     return _save(fig, path, dpi)
 
@@ -126,7 +141,7 @@ def plot_twist_writhe(d: dict, path: Path, dpi: int = 120) -> Path:
     for c in ("Lk", "Wr", "Tw"):
         if c not in d:
             raise UserError(f"diagnostics.csv has no {c!r} column")
-    t = d["t"]
+    t, t_label = _time_axis(d)
     fig = _figure(7.0, 6.0)
     a, b = fig.subplots(2, 1, sharex=True)
     a.plot(t, d["Lk"], "k--", lw=1.6, label="Lk")
@@ -137,7 +152,7 @@ def plot_twist_writhe(d: dict, path: Path, dpi: int = 120) -> Path:
     a.grid(alpha=0.3)
     b.plot(t, d["Tw"], "k-", lw=1.6)
     b.set_ylabel("Tw")
-    b.set_xlabel("t")
+    b.set_xlabel(t_label)
     b.set_title("(b) Tw vs t")
     b.grid(alpha=0.3)
     return _save(fig, path, dpi)

@@ -44,7 +44,7 @@ from .health import (CONTACT_SHARE, EDGE_ERROR_LIMIT, ENERGY_GROWTH_LIMIT, GROWI
 from .integrators.step_size import contact_dt_limit, min_step, stable_dt_estimate  # noqa: F401
 from .locks import LOCK_NAME, FolderLock
 from .output import OutputWriter, read_diagnostics
-from .scene import AUTO, Scene, scene_from_toml
+from .scene import AUTO, Scene, scene_from_toml, t_end_overrides
 from .simulation import Simulation
 
 DEFAULT_CHECKPOINT_EVERY = 10
@@ -157,7 +157,7 @@ def load_resume_scene(out, t_end: float | None = None) -> Scene:
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError("", f"cannot read scene file {scene_file}: {exc}") from None
     scene = scene_from_toml(text, name=out.name, source=str(scene_file),
-                            overrides={"run.t_end": t_end} if t_end is not None else None)
+                            overrides=t_end_overrides(t_end) if t_end is not None else None)
     check_resume_scene(scene, ckpt, scene_file)
     return scene
 

@@ -493,8 +493,11 @@ class Simulation:
         moment = np.array([omega[1] if spun[0] else omega[0], omega[-2] if spun[1] else omega[-1]])
         a = 0.5 * (x[0] + x[1]) if held[0] == 2 else x[0]          # the clamp points
         b = 0.5 * (x[-1] + x[-2]) if held[1] == 2 else x[-1]
+        load = p[layout.P_EF1:layout.P_EF1 + 3] if np.any(p[layout.P_EF1:layout.P_EF1 + 3]) \
+            else -p[layout.P_EF0:layout.P_EF0 + 3]          # the pull: on the end, or backwards on the start
+        along = float((b - a) @ load / np.linalg.norm(load)) if np.any(load) else math.nan
         out = {"end_force": force, "end_moment": moment - p[layout.P_OMEGA0], "extension": float(np.linalg.norm(b - a)),
-               "twist_weights": weights}
+               "extension_force": along, "twist_weights": weights}
         if held[0] == 2:
             t0 = x[1] - x[0]
             out["writhe_axis"] = t0 / np.linalg.norm(t0)

@@ -54,6 +54,13 @@ VISCOSITY = {"Pa s": _D(1), "mPa s": _D("1e-3"), "cP": _D("1e-3"), "P": _D("0.1"
 STIFFNESS = {"J m": _D(1), "N m^2": _D(1), "N m2": _D(1), "pN nm^2": _D("1e-30"), "pN nm2": _D("1e-30"),
              "kT nm": None}      # kT nm: needs the temperature
 TEMPERATURE = {"K": _D(0), "C": _D("273.15"), "°C": _D("273.15")}
+FORCE = {"N": _D(1), "nN": _D("1e-9"), "pN": _D("1e-12"), "fN": _D("1e-15")}
+TORQUE = {"N m": _D(1), "J": _D(1), "pN nm": _D("1e-21"), "kT": None}       # kT: needs the temperature
+FORCE_PER_LENGTH = {"N/m": _D(1), "pN/nm": _D("1e-3"), "pN/um": _D("1e-6"), "pN/µm": _D("1e-6")}
+INVERSE_LENGTH = {"1/m": _D(1), "/m": _D(1), "1/um": _D("1e6"), "/um": _D("1e6"), "1/µm": _D("1e6"),
+                  "/µm": _D("1e6"), "1/nm": _D("1e9"), "/nm": _D("1e9"), "rad/nm": _D("1e9"), "rad/um": _D("1e6")}
+RATE = {"Hz": _D(1), "kHz": _D("1e3"), "MHz": _D("1e6"), "1/s": _D(1), "/s": _D(1), "1/ms": _D("1e3"),
+        "/ms": _D("1e3"), "1/us": _D("1e6"), "/us": _D("1e6")}
 
 _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
 
@@ -157,8 +164,20 @@ class Units:
     zeta_rot: float          # N s
     base_pairs: float
 
+    @property
+    def energy_J(self) -> float:
+        """The energy unit C/ℓ (also the unit of a twisting moment)."""
+        return self.energy_length_Jm / self.length_m
+
+    @property
+    def force_N(self) -> float:
+        """The force unit C/ℓ²."""
+        return self.energy_length_Jm / self.length_m ** 2
+
     def describe(self) -> str:
         return (f"length unit ℓ = {self.length_m * 1e9:.4g} nm, time unit τ = ζ⊥ℓ⁴/C = {self.time_s * 1e6:.4g} µs, "
+                f"force unit C/ℓ² = {self.force_N * 1e12:.4g} pN, energy and moment unit C/ℓ = "
+                f"{self.energy_J / self.kT_J:.4g} kT = {self.energy_J * 1e21:.4g} pN·nm, "
                 f"Γ = C/A = {self.gamma:.4g}, C = {self.energy_length_Jm / self.kT_J * 1e9:.4g} kT·nm, "
                 f"ζ⊥ = {self.zeta_perp:.4g} N s/m², ζ∥/ζ⊥ = {self.zeta_par / self.zeta_perp:.3g}, "
                 f"ζ_r = {self.zeta_rot:.4g} N s (nondimensional {self.zeta_rot / (self.zeta_perp * self.length_m ** 2):.4g})")
@@ -290,10 +309,78 @@ def _apply(raw: dict, derived: dict) -> None:
         table[k] = value
 
 
+# scene keys that take a quantity in a [physical] scene: (kind, vector length or 0); numbers stay in
+# the model's units
+QUANTITY_KEYS = {
+    **{f"run.{k}": ("time", 0) for k in ("dt", "dt_max", "t_end", "output_interval")},
+    **{f"ends.{w}_{k}": ("time", 0) for w in ("start", "end") for k in ("turn_time", "travel_time")},
+    **{f"ends.{w}_turn_rate": ("rate", 0) for w in ("start", "end")},
+    **{f"ends.{w}_force": ("force", 3) for w in ("start", "end")},
+    **{f"ends.{w}_moment": ("torque", 0) for w in ("start", "end")},
+    **{f"ends.{w}_travel": ("length", 3) for w in ("start", "end")},
+    "load.body_force": ("force per length", 3),
+    "material.kappa0": ("inverse length", 2),
+    "material.omega0": ("inverse length", 0),
+}
+_KINDS = {"time": (TIME, "a duration"), "rate": (RATE, "a rate (turns per time)"), "force": (FORCE, "a force"),
+          "torque": (TORQUE, "a twisting moment"), "length": (LENGTH, "a length"),
+          "force per length": (FORCE_PER_LENGTH, "a force per length"),
+          "inverse length": (INVERSE_LENGTH, "a curvature or twist (per length)")}
+
+
+def _is_quantity(v) -> bool:
+    """A number followed by a unit ("2 pN"); other strings are left to the scene's type checks."""
+    if not isinstance(v, str):
+        return False
+    m = _NUMBER.match(v)
+    return bool(m and m.group(2))
+
+
+def _model_value(key: str, kind: str, value, units: Units) -> float:
+    """A quantity with a unit in the model's units (ℓ, τ, C/ℓ², C/ℓ, …); signed where the key is."""
+    table, what = _KINDS[kind]
+    x, unit = _split(key, value)
+    if unit not in table:
+        raise SceneError(key, f"unknown unit {unit!r} for {what}: expected one of {', '.join(table)}")
+    if kind == "time" and not x > 0:
+        raise SceneError(key, f"expected a positive duration, got {value!r}")
+    si = x * (_D(repr(units.kT_J)) if table[unit] is None else table[unit]) if x != 0 else _D(0)
+    scale = {"time": units.time_s, "rate": 1.0 / units.time_s, "force": units.force_N, "torque": units.energy_J,
+             "length": units.length_m, "force per length": units.energy_length_Jm / units.length_m ** 3,
+             "inverse length": 1.0 / units.length_m}[kind]
+    try:
+        v = float(si) / scale
+    except (ArithmeticError, OverflowError):
+        v = math.nan
+    if not math.isfinite(v):
+        raise SceneError(key, f"expected {what} within the representable range, got {value!r}")
+    return v
+
+
+def _quantities(raw: dict, units: Units | None) -> None:
+    """Every `QUANTITY_KEYS` value given as a quantity (a string, or strings in a vector) in the
+    model's units; without a [physical] section a quantity is refused with the key named."""
+    for dotted, (kind, size) in QUANTITY_KEYS.items():
+        sec, k = dotted.split(".")
+        table = raw.get(sec)
+        if not isinstance(table, dict) or k not in table:
+            continue
+        v = table[k]
+        items = v if size and isinstance(v, list) else [v]
+        if not any(_is_quantity(c) for c in items):
+            continue
+        if units is None:
+            raise SceneError(dotted, f"a quantity with a unit ({v!r}) needs a [physical] section (the scene is in "
+                                     "model units): give a number, or describe the rod in [physical]")
+        conv = [_model_value(dotted, kind, c, units) if _is_quantity(c) else c for c in items]
+        table[k] = conv if size and isinstance(v, list) else conv[0]
+
+
 def convert(raw: dict) -> Units | None:
     """Apply a raw scene's [physical] section (if any) to its other sections."""
     phys = _physical_table(raw)
     if phys is None:
+        _quantities(raw, None)
         return None
     p = "physical."
     if "contour_length" not in phys:
@@ -359,5 +446,6 @@ def convert(raw: dict) -> Units | None:
     }
     derived.update(_supercoiling(phys, rod, bp))
     derived.update(_durations(phys, tau))
+    _quantities(raw, units)               # (first: a key given as a quantity is compared as a number)
     _apply(raw, derived)
     return units

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import SceneError, UserError
-from ..scene import Scene, load_scene, parse_overrides
+from ..scene import Scene, load_scene, parse_overrides, t_end_overrides
 
 
 def _int_at_least(text: str, least: int) -> int:
@@ -33,14 +33,16 @@ def scene_args(sp, optional: bool = False) -> None:
     sp.add_argument("scene", nargs="?" if optional else None, default=None, help="scene file (TOML)")
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scene key, e.g. --set twist.total=1.5 (repeatable)")
-    sp.add_argument("--t-end", type=float, default=None, help="override run.t_end")
+    sp.add_argument("--t-end", default=None, metavar="T",
+                    help="override run.t_end: a number (model time units) or, for a [physical] scene, a duration "
+                         "with a unit (e.g. \"20 us\")")
 
 
 def overrides(args) -> dict:
     """The scene overrides of --set and --t-end."""
     out = parse_overrides(getattr(args, "set", None))
     if getattr(args, "t_end", None) is not None:
-        out["run.t_end"] = args.t_end
+        out.update(t_end_overrides(args.t_end))
     return out
 
 

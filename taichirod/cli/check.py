@@ -19,6 +19,12 @@ def cmd_check(args) -> int:
     else:
         step = f"integrator = {scene.run.integrator}, dt = {dt:.6g}, steps = {round(scene.run.t_end / dt)}"
     print(f"# resolved: h = {scene.h:.6g}, {step}, frames = {output_frames(scene) + 1}")
+    u = scene.units
+    if u is not None:
+        print(f"# physical: {u.describe()}")
+        print(f"# physical: t_end = {scene.run.t_end * u.time_s * 1e6:.6g} µs, first step = {dt * u.time_s * 1e9:.4g} ns, "
+              f"h = {scene.h * u.length_m * 1e9:.4g} nm; a number in a dimensioned key is in these units, a quantity "
+              "(\"1 pN\", \"20 ns\", \"2 pN nm\") is converted")
     return 0
 
 

@@ -60,7 +60,8 @@ def register(subparsers) -> None:
     s.add_argument("--zip", action="store_true", help="pair the --vary lists element by element instead")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a fixed override for every case, as for `taichirod run` (repeatable)")
-    s.add_argument("--t-end", type=float, default=None, help="override run.t_end for every case")
+    s.add_argument("--t-end", default=None, metavar="T",
+                   help="override run.t_end for every case (a number, or a duration with a unit for [physical] scenes)")
     s.add_argument("--out", default=None, metavar="DIR", help="sweep folder (default outputs/<name>_sweep/)")
     s.add_argument("--workers", type=pos_int, default=None, metavar="N",
                    help="worker processes of the embedded local Dask cluster (default: the CPU cores "

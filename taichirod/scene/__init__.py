@@ -10,7 +10,7 @@ The rooms: `schema` (the keys), `model` (`Scene`, `Section` and the values deriv
 and `toml` (the TOML writer and the override-value reader).
 """
 
-from .load import apply_overrides, load_scene, parse_overrides, scene_from_toml
+from .load import apply_overrides, load_scene, parse_overrides, scene_from_toml, t_end_overrides
 from .model import Scene, Section, drive, turned
 from .schema import AUTO, IMPLICIT_MIN_CLOSED_NODES, SCHEMA, Key
 from .toml import parse_value, toml_key, toml_value
@@ -18,5 +18,5 @@ from .validate import scene_from_dict
 
 # The step-size policy (stability limits, the fixed step) lives in `taichirod.integrators.step_size`.
 
-__all__ = ["AUTO", "IMPLICIT_MIN_CLOSED_NODES", "SCHEMA", "Key", "Scene", "Section", "apply_overrides", "drive",
+__all__ = ["AUTO", "IMPLICIT_MIN_CLOSED_NODES", "SCHEMA", "Key", "Scene", "Section", "apply_overrides", "drive", "t_end_overrides",
            "load_scene", "parse_overrides", "parse_value", "scene_from_dict", "scene_from_toml", "toml_key", "toml_value", "turned"]

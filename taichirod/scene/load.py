@@ -12,17 +12,36 @@ from .validate import scene_from_dict
 
 
 def apply_overrides(raw: dict, overrides: dict) -> None:
+    """Set dotted keys of a raw scene dict; a value None removes the key (TOML has no None, so only
+    the code's own overrides use it: `t_end_overrides`)."""
     for dotted, value in overrides.items():
         parts = dotted.split(".")
         if len(parts) == 1:
-            raw[parts[0]] = value
+            if value is None:
+                raw.pop(parts[0], None)
+            else:
+                raw[parts[0]] = value
         elif len(parts) == 2:
             sec = raw.setdefault(parts[0], {})
             if not isinstance(sec, dict):
                 raise SceneError(parts[0], f"expected a table, got {sec!r}")
-            sec[parts[1]] = value
+            if value is None:
+                sec.pop(parts[1], None)
+            else:
+                sec[parts[1]] = value
         else:
             raise SceneError(dotted, "expected an override key of the form section.key")
+
+
+def t_end_overrides(t_end) -> dict:
+    """The overrides of an end time: a number (the model's time unit) or a duration with a unit
+    ("20 us", a [physical] scene). It replaces run.t_end and any physical.t_end."""
+    if isinstance(t_end, str):
+        try:
+            t_end = float(t_end)
+        except ValueError:
+            pass                          # a quantity: converted with the scene's units (`units`)
+    return {"run.t_end": t_end, "physical.t_end": None}
 
 
 def load_scene(path, overrides: dict | None = None) -> Scene:

@@ -209,8 +209,10 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
         if run["dt"] > limit:
             what = (f"h = {scene.h:.3g}, Γ = {scene.material.gamma:g}" if run["integrator"] == "rk4"
                     else f"explicit contact, radius {scene.contact_radius:.3g}")
+            fix = ("a smaller step (thermal runs take a fixed one)" if scene.thermal.kT > 0.0
+                   else "dt = \"auto\"")
             bad("run.dt", f"expected a step at most the stability limit {limit:.3g} ({what}), got {run['dt']}; "
-                          f"use dt = \"auto\", or set run.allow_unstable_dt = true to try it anyway")
+                          f"use {fix}, or set run.allow_unstable_dt = true to try it anyway")
     return scene
 
 

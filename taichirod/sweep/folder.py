@@ -29,7 +29,8 @@ def sweep_toml_text(plan: Plan) -> str:
              "", "[sweep.vary]"]
     lines += [f"{toml_key(k)} = {toml_value(v)}" for k, v in plan.vary.items()]
     lines += ["", "[sweep.set]"]
-    lines += [f"{toml_key(k)} = {toml_value(v)}" for k, v in plan.sets.items()]
+    lines += [f"{toml_key(k)} = {toml_value(v)}" if v is not None else f"# {k}: removed (by --t-end)"
+              for k, v in plan.sets.items()]
     if plan.base_toml is not None:
         base = tomllib.loads(plan.base_toml)
         lines += ["", "# the scene with the --set overrides (each case adds its varied values)", "[base]",

@@ -59,11 +59,32 @@ def _normalise(key: str, v, what: str):
     """A value as the scene key's type: numbers for float keys become floats, so
     that the table and the folder name show what the run uses."""
     kind = _kind(key)
+    if kind in ("vec3", "vec2") and isinstance(v, (list, tuple)):      # a vector value: floats (checked by the scene)
+        return [float(c) if isinstance(c, int) and not isinstance(c, bool) else c for c in v]
     if kind in ("float", "float_or_auto") and isinstance(v, int) and not isinstance(v, bool):
         return float(v)
     if kind == "float" and isinstance(v, float) and not math.isfinite(v):
         raise UserError(f"--vary {key}: expected finite numbers, got {what}")
     return v
+
+
+def _top_level_items(s: str) -> list[str]:
+    """`s` split at the commas outside brackets and quotes (vector values: `[0,0,1],[0,0,2]`)."""
+    items, depth, quote, start = [], 0, "", 0
+    for i, c in enumerate(s):
+        if quote:
+            quote = "" if c == quote else quote
+        elif c in "\"'":
+            quote = c
+        elif c == "[":
+            depth += 1
+        elif c == "]":
+            depth -= 1
+        elif c == "," and depth == 0:
+            items.append(s[start:i])
+            start = i + 1
+    items.append(s[start:])
+    return items
 
 
 def parse_values(key: str, text: str) -> list:
@@ -118,7 +139,7 @@ def parse_values(key: str, text: str) -> list:
             what = {"str": "strings", "bool": "true or false"}.get(kind, f"{kind} values")
             raise UserError(f"--vary {key}={s}: a range needs a numeric key, {key} takes {what}")
         return vals
-    items = [p.strip() for p in s.split(",")]
+    items = [p.strip() for p in _top_level_items(s)]
     if any(not p for p in items):
         raise UserError(f"--vary {key}={s}: empty item in the list (expected e.g. 1.5,1.6,1.7)")
     if len(items) > MAX_CASES:
@@ -153,8 +174,11 @@ def _value_list(key: str, values) -> list:
     for v in vals:
         if isinstance(v, np.generic):
             v = v.item()
-        if not isinstance(v, (bool, int, float, str)):
-            raise UserError(f"vary[{key!r}]: expected numbers, strings or booleans, got {v!r}")
+        if isinstance(v, tuple):
+            v = list(v)
+        if not isinstance(v, (bool, int, float, str)) and not (isinstance(v, list) and _kind(key) in ("vec3", "vec2")):
+            raise UserError(f"vary[{key!r}]: expected numbers, strings or booleans (a list for a vector key), "
+                            f"got {v!r}")
         out.append(_normalise(key, v, repr(v)))
     return out
 
@@ -165,12 +189,14 @@ def _fmt_value(v) -> str:
         return "true" if v else "false"
     if isinstance(v, float):
         return repr(v)
+    if isinstance(v, list):                  # a vector value: its components joined by 'x'
+        return "x".join(_fmt_value(c) for c in v)
     return str(v)
 
 
 def _set_arg(v) -> str:
     """The value as `taichirod run --set key=VALUE` reads it back (exactly)."""
-    return toml_value(v) if isinstance(v, str) else _fmt_value(v)
+    return toml_value(v) if isinstance(v, (str, list)) else _fmt_value(v)
 
 
 def case_name(index: int, width: int, values: dict) -> str:
@@ -369,10 +395,14 @@ def zip_(*a):
     return zip(*a)
 
 
+def _hashable(v):
+    return ("list",) + tuple(_hashable(c) for c in v) if isinstance(v, list) else (type(v), v)
+
+
 def _first_duplicate(items):
     seen = set()
     for it in items:
-        key = tuple((type(v), v) for v in it) if isinstance(it, tuple) else (type(it), it)
+        key = tuple(_hashable(v) for v in it) if isinstance(it, tuple) else _hashable(it)
         if key in seen:
             return it
         seen.add(key)
