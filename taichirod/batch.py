@@ -51,6 +51,10 @@ def rod_parameters(scene: Scene) -> np.ndarray:
             p[layout.P_WEND0 + k] = scene.material.omega0 + getattr(scene.ends, f"{w}_moment")    # C = 1
             p[layout.P_DRATE0 + k], p[layout.P_DSTOP0 + k] = drive(scene, w) if spun else (0.0, math.inf)
             p[layout.P_EF0 + 3 * k:layout.P_EF0 + 3 * k + 3] = getattr(scene.ends, f"{w}_force")
+            if getattr(scene.ends, w) == "bead":          # the aligning potential K(1 − â·t), K in A/h
+                ax = np.asarray(getattr(scene.ends, f"{w}_axis"), dtype=float)
+                p[layout.P_KAL0 + k] = getattr(scene.ends, f"{w}_alignment") * scene.bending_stiffness / scene.h
+                p[layout.P_AX0 + 3 * k:layout.P_AX0 + 3 * k + 3] = ax / np.linalg.norm(ax) if np.any(ax) else 0.0
             travel = getattr(scene.ends, f"{w}_travel")
             if any(c != 0.0 for c in travel):
                 stop = getattr(scene.ends, f"{w}_travel_time")

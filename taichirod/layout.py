@@ -50,7 +50,7 @@ V_NZ = 19    # the step's random force on each node (isotropic part; nodes)
 V_FXE = 20   # ∂U_F/∂e_j of the Fixman potential (edges)
 V_D0 = 21    # canonical director of V_T0 (edges)
 V_DN = 22    # V_D0 parallel-transported to the stage's tangent V_T (edges)
-# rest curvature (F_CURVED)
+# rest curvature (F_CURVED; allocated only then: they are the last slots)
 V_M1 = 23    # the material director m1 at the stage (edges; m2 = t × m1)
 V_CB = 24    # the rest curvature binormal c̄_i = (h/2) Σ_j (κ0₁ m2^j − κ0₂ m1^j) of vertex i's two edges
 NV = 25
@@ -100,7 +100,7 @@ S_FW = 44    # ∂U_F/∂c_v, c_v = t_{v−1}·t_v (vertices)
 S_FP = 45    # closed rods: T⁻¹e_0 and T⁻¹e_{n−1} (T: G without its corners)
 S_FQ = 46
 S_REF0 = 47  # reference twist at yₙ (vertices; implicit: the geometric twist)
-# rest curvature (F_CURVED)
+# rest curvature (F_CURVED; allocated only then: they are the last slots)
 S_K1 = 48    # κ0₁, κ0₂ at each vertex (per unit length; set from the scene, kept by every step)
 S_K2 = 49
 S_TQ = 50    # the rest curvature's twisting moment on edge j over h: its ṁ_j (inertial) or torque rate
@@ -189,4 +189,9 @@ P_TRSTOP0 = 88  # the time its travel ends
 P_TRSTOP1 = 89
 P_VC0 = 90      # its mean velocity over the current step (3 slots; exact displacement), the end's P_VC1
 P_VC1 = 93
-NP = 96
+# a bead end ([ends] "bead"): its tangent held along an axis by an aligning potential K(1 − â·t)
+P_AX0 = 96      # the axis â at the start (3 slots), at the end (3 slots)
+P_AX1 = 99
+P_KAL0 = 102    # K at the start, at the end (0: no bead)
+P_KAL1 = 103
+NP = 104

@@ -81,6 +81,23 @@ class Simulation:
                 spun = par[:, layout.P_TWC0 + k] > 0
                 omega[:, i] = np.where(spun, omega[:, j], par[:, layout.P_WEND0 + k])
         self.set_state(x=x, v=np.zeros_like(x), omega=omega, spin=np.zeros(omega.shape), project=True)
+        if self.feats & layout.F_ENDS:
+            self._bead_axes()
+
+    def _bead_axes(self):
+        """A bead end without an axis keeps its end edge's direction at t = 0 (`ends.*_axis`)."""
+        p = self._par_numpy().copy()
+        x = self.x.to_numpy()
+        changed = False
+        for b in range(self.B):
+            for k, (i, j) in enumerate(((0, 1), (-2, -1))):
+                ax = slice(layout.P_AX0 + 3 * k, layout.P_AX0 + 3 * k + 3)
+                if p[b, layout.P_KAL0 + k] > 0 and not np.any(p[b, ax]):
+                    e = x[b, j] - x[b, i]
+                    p[b, ax] = e / np.linalg.norm(e)
+                    changed = True
+        if changed:
+            self._set_par(p)
 
     # -- memory -------------------------------------------------------------
     def _alloc(self, n: int):
@@ -93,8 +110,11 @@ class Simulation:
         self.v = ti.Vector.ndarray(3, ti.f64, shape=(B, n))
         self.omega = ti.ndarray(ti.f64, shape=(B, n))
         self.spin = ti.ndarray(ti.f64, shape=(B, n))
-        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(B, n, layout.NV))
-        self.ws = ti.ndarray(ti.f64, shape=(B, n, layout.NS))
+        # the rest curvature's slots only where it is compiled in (the other kernels never touch them,
+        # and the arrays keep the layout the benchmarks measured)
+        curved = bool(self.feats & layout.F_CURVED)
+        self.wv = ti.Vector.ndarray(3, ti.f64, shape=(B, n, layout.NV if curved else layout.V_M1))
+        self.ws = ti.ndarray(ti.f64, shape=(B, n, layout.NS if curved else layout.S_K1))
         self.wv.fill(0.0)
         self.ws.fill(0.0)
         self.cells = ti.ndarray(ti.i32, shape=(B, cells_size(n) if self.contact else 1))

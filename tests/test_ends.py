@@ -348,3 +348,43 @@ def test_travel_input_errors():
     for ends, extra, key in cases:
         with pytest.raises(SceneError, match=key.replace(".", r"\.")):
             tr.scene_from_dict({**base, "ends": ends, **extra})
+
+
+def _bead_tether(integrator, turns=6.0):
+    return tr.scene_from_dict({
+        "rod": {"topology": "open", "nodes": 81, "length": 20.0, "shape": "line", "perturbation": 1e-3},
+        "ends": {"start": "clamped", "end": "bead", "end_force": [1.0, 0.0, 0.0], "end_turns": turns,
+                 "end_turn_time": 60.0},
+        "run": {"t_end": 20.0, "output_interval": 1.0, "integrator": integrator}})
+
+
+def test_a_bead_end_carries_the_force_holds_its_axis_and_keeps_its_turns():
+    """ends.end = "bead": the end node free under a pull T = 1 along the rod, its rotation turned
+    (6 turns over t = 60: 2 by t = 20, below Greenhill's buckling moment 2√(AT) = 2 for a long rod),
+    its end edge held along the axis by the aligning torque (K = 20 A/h, implicit in the implicit
+    integrator). At t = 20: Lk − Lk(0) = the turns made (2) to 1e-5; the end edge's tilt from the
+    axis below 1° (measured 0.65°), the implicit and RK4 tilts within 2 % of each other (measured
+    0.653° both); the rod taut along the force (extension_force > 0.999 L)."""
+    tilts = {}
+    for integrator in ("implicit", "rk4"):
+        sim = tr.Simulation(_bead_tether(integrator))
+        lk0 = sim.diagnostics()["Lk"]
+        sim.advance_to(20.0)
+        d = sim.diagnostics()
+        assert abs(d["Lk"] - lk0 - 2.0) < 1e-5
+        x = sim.x.to_numpy()[0]
+        t = (x[-1] - x[-2]) / np.linalg.norm(x[-1] - x[-2])
+        tilts[integrator] = math.degrees(math.acos(min(1.0, t[0])))
+        assert tilts[integrator] < 1.0
+        assert d["extension_force"] > 0.999 * 20.0
+    assert abs(tilts["implicit"] / tilts["rk4"] - 1) < 0.02, tilts
+
+
+def test_bead_input_errors():
+    base = {"rod": {"topology": "open", "shape": "arc", "arc_angle": 0.5}, "run": {"t_end": 1.0, "output_interval": 1.0}}
+    cases = [({"end": "bead", "end_moment": 1.0}, "ends.end_moment"),
+             ({"end": "bead", "end_travel": [0.1, 0, 0], "end_travel_time": 1.0}, "ends.end_travel"),
+             ({"end": "bead", "end_alignment": 100.0}, "ends.end_alignment")]
+    for ends, key in cases:
+        with pytest.raises(SceneError, match=key.replace(".", r"\.")):
+            tr.scene_from_dict({**base, "ends": ends})

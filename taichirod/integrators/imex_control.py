@@ -67,6 +67,13 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
     if ti.static(feats & layout.F_ENDS):          # the potential of the applied end forces
         e -= ti.Vector([par[b, layout.P_EF0], par[b, layout.P_EF0 + 1], par[b, layout.P_EF0 + 2]]).dot(wv[b, 0, layout.V_XS])
         e -= ti.Vector([par[b, layout.P_EF1], par[b, layout.P_EF1 + 1], par[b, layout.P_EF1 + 2]]).dot(wv[b, n - 1, layout.V_XS])
+        for k in ti.static(range(2)):            # a bead end's aligning potential K(1 − â·t)
+            if par[b, layout.P_KAL0 + k] > 0.0:
+                j0 = 0 if k == 0 else n - 2
+                e_j = wv[b, j0 + 1, layout.V_XS] - wv[b, j0, layout.V_XS]
+                a = ti.Vector([par[b, layout.P_AX0 + 3 * k], par[b, layout.P_AX0 + 3 * k + 1],
+                               par[b, layout.P_AX0 + 3 * k + 2]])
+                e += par[b, layout.P_KAL0 + k] * (1.0 - a.dot(e_j) / e_j.norm())
     return e
 
 

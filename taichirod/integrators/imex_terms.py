@@ -49,7 +49,33 @@ def linear_bending(wv: ti.template(), par: ti.template(), src: ti.template(), ds
             s += wv[b, wrap(i - 1, n, closed), layout.V_D2]
         if ti.static(closed) or i <= n - 2:
             s += wv[b, wrap(i + 1, n, closed), layout.V_D2]
+        if ti.static(feats & layout.F_ENDS and not closed):
+            s += _bead_spring(wv, par, src, b, i, n, h)
         wv[b, i, dst] = par[b, layout.P_GINV] / (h * h * h) * s / node_mass(h, i, n, closed) * free_factor(par, b, i, n, feats)
+
+
+@ti.func
+def _bead_alpha(par: ti.template(), b, k, h):
+    """A bead end's aligning stiffness K in units of A/h (0: no bead; k = 0 start, 1 end)."""
+    return par[b, layout.P_KAL0 + k] * h / par[b, layout.P_GINV]
+
+
+@ti.func
+def _bead_spring(wv: ti.template(), par: ti.template(), src: ti.template(), b, i, n, h):
+    """[ends] The implicit part of a bead end's aligning torque, in units of A/h³ like DᵀD x: a spring
+    α(x_i − x_j) between its edge's two nodes (α = K h/A). Its stiff transverse part is the aligning
+    force's linearisation; its axial part is taken up by the edge's tension (the explicit part
+    carries the difference)."""
+    s = ti.Vector([0.0, 0.0, 0.0])
+    if i <= 1:
+        a0 = _bead_alpha(par, b, 0, h)
+        if a0 > 0.0:
+            s += a0 * (wv[b, i, src] - wv[b, 1 - i, src])
+    if i >= n - 2:
+        a1 = _bead_alpha(par, b, 1, h)
+        if a1 > 0.0:
+            s += a1 * (wv[b, i, src] - wv[b, 2 * n - 3 - i, src])
+    return s
 
 
 @ti.func
@@ -132,6 +158,13 @@ def factor_systems(ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.
             ws[b, i, layout.S_BB] = -2.0 * beta * (v0 + vp)
             ws[b, i, layout.S_BC] = beta * vp
             if ti.static(feats & layout.F_ENDS):       # a held node: its row and column are the identity's
+                for k in ti.static(range(2)):        # a bead end's spring (`_bead_spring`) on its edge
+                    alpha = _bead_alpha(par, b, k, h)
+                    j0 = 0 if k == 0 else n - 2
+                    if alpha > 0.0 and (i == j0 or i == j0 + 1):
+                        ws[b, i, layout.S_BA] += beta * alpha
+                        if i == j0:
+                            ws[b, i, layout.S_BB] -= beta * alpha
                 if is_held(par, b, i, n):
                     ws[b, i, layout.S_BA] = 1.0
                 if is_held(par, b, i, n) or (i + 1 < n and is_held(par, b, i + 1, n)):

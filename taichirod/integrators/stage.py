@@ -56,15 +56,32 @@ def solve_all(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, 
 
 
 @ti.func
-def end_force(par: ti.template(), b, i, n):
+def end_force(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n):
     """The applied force on an end node of an open rod (P_EF0 at node 0, P_EF1
-    at node n−1; [ends]), zero on the other nodes."""
+    at node n−1; [ends]), zero on the other nodes; a bead end's aligning force
+    (`bead_alignment`) on its edge's two nodes."""
     f = ti.Vector([0.0, 0.0, 0.0])
     if i == 0:
         f = ti.Vector([par[b, layout.P_EF0], par[b, layout.P_EF0 + 1], par[b, layout.P_EF0 + 2]])
     if i == n - 1:
         f = ti.Vector([par[b, layout.P_EF1], par[b, layout.P_EF1 + 1], par[b, layout.P_EF1 + 2]])
+    if i <= 1 and par[b, layout.P_KAL0] > 0.0:
+        g = bead_alignment(wv, ws, par, b, 0, 0)
+        f += g if i == 1 else -g
+    if i >= n - 2 and par[b, layout.P_KAL1] > 0.0:
+        g = bead_alignment(wv, ws, par, b, n - 2, 1)
+        f += g if i == n - 1 else -g
     return f
+
+
+@ti.func
+def bead_alignment(wv: ti.template(), ws: ti.template(), par: ti.template(), b, j, k):
+    """[ends] A bead end's aligning force on the head node of its edge j (the
+    tail node takes minus it): −∂U/∂e of U = K(1 − â·t), K(â − (â·t)t)/l (k = 0:
+    the start's K and axis, 1: the end's)."""
+    t = wv[b, j, layout.V_T]
+    a = ti.Vector([par[b, layout.P_AX0 + 3 * k], par[b, layout.P_AX0 + 3 * k + 1], par[b, layout.P_AX0 + 3 * k + 2]])
+    return par[b, layout.P_KAL0 + k] * (a - a.dot(t) * t) / ws[b, j, layout.S_L]
 
 
 @ti.func
@@ -208,7 +225,7 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
         else:   # the paper's isotropic drag, exactly as it always was computed
             f -= par[b, layout.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, layout.V_VS]
         if ti.static(feats & layout.F_ENDS):          # applied end forces (free ends; [ends])
-            f += end_force(par, b, i, n)
+            f += end_force(wv, ws, par, b, i, n)
         wv[b, i, layout.V_Q] = f
 
 

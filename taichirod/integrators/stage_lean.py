@@ -143,8 +143,8 @@ def _vertex_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i,
 
 
 @ti.func
-def _node_force_from(wv: ti.template(), par: ti.template(), b, i, n, g1i, g0ip, g1im, g0i, closed: ti.template(),
-                     feats: ti.template()):
+def _node_force_from(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, g1i, g0ip, g1im, g0i,
+                     closed: ti.template(), feats: ti.template()):
     """Node i: the non-tension force q_i from the gradients G1_i, G0_{i+1} (edge i)
     and G1_{i−1}, G0_i (edge i−1), drag and loads; stored in V_Q and returned."""
     ne = n if ti.static(closed) else n - 1
@@ -160,15 +160,16 @@ def _node_force_from(wv: ti.template(), par: ti.template(), b, i, n, g1i, g0ip, 
     else:
         f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, layout.V_VS], closed, feats)
     if ti.static(feats & layout.F_ENDS):          # applied end forces (free ends; [ends])
-        f += end_force(par, b, i, n)
+        f += end_force(wv, ws, par, b, i, n)
     wv[b, i, layout.V_Q] = f
     return f
 
 
 @ti.func
-def _node_force_lean(wv: ti.template(), par: ti.template(), b, i, n, closed: ti.template(), feats: ti.template()):
+def _node_force_lean(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, closed: ti.template(),
+                     feats: ti.template()):
     """Node i: q_i from the stored G0, G1 of vertices i−1, i, i+1."""
-    _node_force_from(wv, par, b, i, n, wv[b, i, layout.V_G1], wv[b, wrap(i + 1, n, closed), layout.V_G0],
+    _node_force_from(wv, ws, par, b, i, n, wv[b, i, layout.V_G1], wv[b, wrap(i + 1, n, closed), layout.V_G0],
                      wv[b, wrap(i - 1, n, closed), layout.V_G1], wv[b, i, layout.V_G0], closed, feats)
 
 
@@ -280,7 +281,7 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
                 z = (u - aj * z) * im
                 ws[b, j, layout.S_Z] = z
             a = c
-            q = _node_force_from(wv, par, b, i - 1, n, p1, g0, pp1, p0, closed, feats)
+            q = _node_force_from(wv, ws, par, b, i - 1, n, p1, g0, pp1, p0, closed, feats)
             if i == 1:
                 q0 = q
             elif ti.static(not (feats & (layout.F_CONTACT | layout.F_THERMAL))):    # (contact adds to q first)
@@ -294,7 +295,7 @@ def _elastic_rod_serial(wv: ti.template(), ws: ti.template(), par: ti.template()
         lm = l1
         ilm = il1
         tm = t1
-    q = _node_force_from(wv, par, b, n - 1, n, p1, first0, pp1, p0, closed, feats)
+    q = _node_force_from(wv, ws, par, b, n - 1, n, p1, first0, pp1, p0, closed, feats)
     if ti.static(closed):        # the last row, then z's back substitution (`factor_lean`)
         d = d_last - a0 * c_last / gam
         im = 1.0 / (d - a * cp)
@@ -334,7 +335,7 @@ def elastic_forces_lean(wv: ti.template(), ws: ti.template(), par: ti.template()
         for b, i in ti.ndrange((b0, b1), n):
             _vertex_lean(wv, ws, par, b, i, n, closed, feats)
         for b, i in ti.ndrange((b0, b1), n):
-            _node_force_lean(wv, par, b, i, n, closed, feats)
+            _node_force_lean(wv, ws, par, b, i, n, closed, feats)
 
 
 @ti.func

@@ -65,7 +65,7 @@ class Scene:
 
     def held_nodes(self, which: str) -> int:
         """Nodes held at 'start' or 'end': 0 free, 1 pinned, 2 clamped."""
-        return {"free": 0, "pinned": 1, "clamped": 2}[getattr(self.ends, which)]
+        return {"free": 0, "pinned": 1, "clamped": 2, "bead": 0}[getattr(self.ends, which)]
 
     @property
     def h(self) -> float:
@@ -151,7 +151,7 @@ class Scene:
 def turned(scene: Scene, which: str) -> bool:
     """Whether the end's rotation about its tangent is set (clamped, or given turns)."""
     e = scene.ends
-    return (getattr(e, which) == "clamped" or getattr(e, f"{which}_turns") != 0.0
+    return (getattr(e, which) in ("clamped", "bead") or getattr(e, f"{which}_turns") != 0.0
             or getattr(e, f"{which}_turn_rate") != 0.0)
 
 

@@ -87,10 +87,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "sedimentation)"),
     },
     "ends": {
-        **{f"{w}": Key("str", "free", f"the rod's {where}: 'free', 'pinned' (position held, free to turn) or "
-                       "'clamped' (position and tangent held, turned by its turns keys)",
-                       choices=("free", "pinned", "clamped")) for w, where in (("start", "start s = 0"),
-                                                                                ("end", "end s = L"))},
+        **{f"{w}": Key("str", "free", f"the rod's {where}: 'free', 'pinned' (position held, free to turn), "
+                       "'clamped' (position and tangent held, turned by its turns keys) or 'bead' (a magnetic "
+                       "bead: position free under the end force, rotation held and turned by the turns keys, "
+                       "tangent held along the axis by an aligning torque)",
+                       choices=("free", "pinned", "clamped", "bead")) for w, where in (("start", "start s = 0"),
+                                                                                        ("end", "end s = L"))},
+        **{f"{w}_axis": Key("vec3", (0.0, 0.0, 0.0), f"bead {w}: the direction its end edge is held along "
+                            "([0, 0, 0]: the edge's direction at t = 0)") for w in ("start", "end")},
+        **{f"{w}_alignment": Key("float", 20.0, f"bead {w}: the aligning potential's stiffness K in units of A/h "
+                                 "(E = K(1 − cos θ), θ the end edge's tilt from the axis; implicit in the implicit integrator)",
+                                 lambda v: 0 < v <= 50, "in (0, 50]")
+           for w in ("start", "end")},
         **{f"{w}_force": Key("vec3", (0.0, 0.0, 0.0), f"free {w}: applied force [fx, fy, fz] on the {w} node")
            for w in ("start", "end")},
         **{f"{w}_moment": Key("float", 0.0, f"free or pinned {w}: applied twisting moment about the tangent "

@@ -230,20 +230,21 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
         bad(f"ends.{first}", "expected growth.rate = 0 with held, loaded or turned ends")
     for w in ("start", "end"):
         kind = ends[w]
-        if kind != "free" and any(c != 0.0 for c in ends[f"{w}_force"]):
-            bad(f"ends.{w}_force", f"only applies to a free end (ends.{w} = \"free\"), got ends.{w} = \"{kind}\"; "
-                                   "a held end's force is its reaction (the end_force_* diagnostics)")
+        if kind not in ("free", "bead") and any(c != 0.0 for c in ends[f"{w}_force"]):
+            bad(f"ends.{w}_force", f"only applies to a free or bead end (ends.{w} = \"free\" or \"bead\"), got "
+                                   f"ends.{w} = \"{kind}\"; a held end's force is its reaction (the end_force_* "
+                                   "diagnostics)")
         turning = ends[f"{w}_turns"] != 0.0 or ends[f"{w}_turn_rate"] != 0.0
-        if (kind == "clamped" or turning) and ends[f"{w}_moment"] != 0.0:
+        if (kind in ("clamped", "bead") or turning) and ends[f"{w}_moment"] != 0.0:
             bad(f"ends.{w}_moment", f"only applies to an end free to turn; a clamped or turned end's rotation "
                                     f"is set by ends.{w}_turns or ends.{w}_turn_rate (its moment is reported)")
         if ends[f"{w}_turns"] != 0.0 and ends[f"{w}_turn_rate"] != 0.0:
             bad(f"ends.{w}_turn_rate", f"expected either ends.{w}_turns (with ends.{w}_turn_time) or "
                                        f"ends.{w}_turn_rate, not both")
         if any(c != 0.0 for c in ends[f"{w}_travel"]):
-            if kind == "free":
+            if kind in ("free", "bead"):
                 bad(f"ends.{w}_travel", f"only applies to a held end (ends.{w} = \"pinned\" or \"clamped\"), got "
-                                        f"ends.{w} = \"free\" (a free end moves under ends.{w}_force)")
+                                        f"ends.{w} = \"{kind}\" (a free end moves under ends.{w}_force)")
             if ends[f"{w}_travel_time"] is None:
                 bad(f"ends.{w}_travel_time", f"expected a time > 0 over which ends.{w}_travel is made")
             if scene.overdamped:
