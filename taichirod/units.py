@@ -344,7 +344,7 @@ def _model_value(key: str, kind: str, value, units: Units) -> float:
         raise SceneError(key, f"unknown unit {unit!r} for {what}: expected one of {', '.join(table)}")
     if kind == "time" and not x > 0:
         raise SceneError(key, f"expected a positive duration, got {value!r}")
-    si = x * (_D(repr(units.kT_J)) if table[unit] is None else table[unit]) if x != 0 else _D(0)
+    si = _product(x, _D(repr(units.kT_J)) if table[unit] is None else table[unit]) if x != 0 else _D(0)
     scale = {"time": units.time_s, "rate": 1.0 / units.time_s, "force": units.force_N, "torque": units.energy_J,
              "length": units.length_m, "force per length": units.energy_length_Jm / units.length_m ** 3,
              "inverse length": 1.0 / units.length_m}[kind]
@@ -352,7 +352,7 @@ def _model_value(key: str, kind: str, value, units: Units) -> float:
         v = float(si) / scale
     except (ArithmeticError, OverflowError):
         v = math.nan
-    if not math.isfinite(v):
+    if not math.isfinite(v) or (v == 0.0 and x != 0):       # overflow, NaN, or an underflow to 0
         raise SceneError(key, f"expected {what} within the representable range, got {value!r}")
     return v
 

@@ -57,6 +57,9 @@ def test_quantity_errors_name_the_key():
     cases = [(tether(end_force=[0, 0, "2 pX"]), "ends.end_force: unknown unit 'pX' for a force"),
              (tether(end_moment="2 pN"), "ends.end_moment: unknown unit 'pN' for a twisting moment"),
              ({**tether(), "run": {"dt": "-1 ns"}}, "run.dt: expected a positive duration"),
+             (tether(end_force=[0, 0, "1e999999999 pN"]), "ends.end_force: expected a force within the representable"),
+             ({**tether(), "run": {"dt": "1e-999999999 ns"}}, "run.dt: expected a duration within the representable"),
+             (tether(end_moment="1e999999999 kT"), "ends.end_moment: expected a twisting moment within"),
              ({"rod": {"topology": "open"}, "ends": {"end_force": [0, 0, "1 pN"]}},
               "ends.end_force: a quantity with a unit"),
              ({"rod": {"topology": "open"}, "run": {"t_end": "1 us"}}, "run.t_end: a quantity with a unit")]
