@@ -42,6 +42,7 @@ import numpy as np
 
 from . import stats
 from .errors import UserError
+from .render.style import scene_units
 from .results import load_diagnostics, load_run
 from .sweep import read_sweep_toml, read_table
 
@@ -158,9 +159,10 @@ def plot_twist_writhe(d: dict, path: Path, dpi: int = 120) -> Path:
     return _save(fig, path, dpi)
 
 
-def plot_omega_st(data: dict, path: Path, dpi: int = 120) -> Path:
+def plot_omega_st(data: dict, path: Path, dpi: int = 120, units=None) -> Path:
     """The ω(s, t) heat map; the axes show exactly s[0]..s[-1] and t[0]..t[-1] (the edge cells of the
-    nearest-sample shading are cut at those bounds), and the PNG records them (`omega_st_extents`)."""
+    nearest-sample shading are cut at those bounds), and the PNG records them (`omega_st_extents`).
+    The axes stay in the model's units; with `units` (a [physical] run) their labels give ℓ and τ."""
     s, t, w = data["s"], data["t"], data["omega"]
     fig = _figure(7.0, 5.0)
     ax = fig.subplots()
@@ -179,9 +181,14 @@ def plot_omega_st(data: dict, path: Path, dpi: int = 120) -> Path:
     else:  # a single frame: draw it as a band
         mesh = ax.pcolormesh(np.asarray(s), np.array([t[0] - 0.5, t[0] + 0.5]), masked[:1].repeat(2, axis=0),
                              shading="nearest", cmap=cmap, vmin=lo, vmax=hi)
-    fig.colorbar(mesh, ax=ax, label="ω")
-    ax.set_xlabel("arclength s")
-    ax.set_ylabel("t")
+    if units is not None:
+        fig.colorbar(mesh, ax=ax, label=f"ω (rad per ℓ = {units.length_m * 1e9:.4g} nm)")
+        ax.set_xlabel(f"arclength s (in ℓ = {units.length_m * 1e9:.4g} nm)")
+        ax.set_ylabel(f"t (in τ = {units.time_s * 1e6:.4g} µs)")
+    else:
+        fig.colorbar(mesh, ax=ax, label="ω")
+        ax.set_xlabel("arclength s")
+        ax.set_ylabel("t")
     ax.set_title("twist density ω(s, t)")
     if len(s) >= 2 and s[-1] > s[0]:
         ax.set_xlim(float(s[0]), float(s[-1]))
@@ -219,7 +226,7 @@ def make_plots(out, dpi: int = 120) -> list[Path]:
     run = load_run(out)
     written = [plot_energy(d, out / "energy.png", dpi), plot_twist_writhe(d, out / "twist_writhe.png", dpi)]
     data = omega_st(out, run)
-    written.append(plot_omega_st(data, out / "omega_st.png", dpi))
+    written.append(plot_omega_st(data, out / "omega_st.png", dpi, scene_units(run.scene)))
     written.append(save_omega_npz(data, out / "omega_st.npz"))
     return written
 

@@ -93,6 +93,13 @@ def test_physical_columns_of_a_pulled_tether(tmp_path):
     assert float(rows[-1]["extension_force"]) > float(rows[0]["extension_force"])       # pulled along z
     plain = list(csv.DictReader(open(tmp_path / "pull" / "diagnostics.csv")))[0]
     assert set(plain) >= {"t_us", "energy_kT", "end_force_z1_pN", "end_moment1_pNnm", "extension_nm"}
+    # the plots of a physical run: time in µs (energies in kT)
+    from taichirod import plots
+    from taichirod.results import load_diagnostics
+    d = load_diagnostics(tmp_path / "pull")
+    t, label = plots._time_axis(d)
+    assert label == "t (µs)" and t[-1] == pytest.approx(0.2, rel=1e-9)
+    assert all(p.is_file() for p in plots.make_plots(tmp_path / "pull"))
 
 
 def test_model_scene_has_nan_physical_columns():
