@@ -457,3 +457,11 @@ def test_rest_curvature_input_errors_name_the_key():
         with pytest.raises(SceneError) as info:
             scene_from_dict({**base, "material": material})
         assert str(info.value).startswith(start), str(info.value)
+
+
+def test_check_prints_the_rest_helix(capsys):
+    from pathlib import Path
+    from taichirod.cli import main
+    assert main(["check", str(Path(__file__).resolve().parents[1] / "scenes" / "curved_helix.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "# rest shape: a helix of curvature |κ0| = 2 and torsion ω0 = 1: radius 0.4, pitch 1.25664" in out

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from ..integrators.step_size import implicit_dt_max
 from ..runner import output_frames, preflight
 from ..simulation import adaptive, resolve_dt
@@ -19,6 +21,10 @@ def cmd_check(args) -> int:
     else:
         step = f"integrator = {scene.run.integrator}, dt = {dt:.6g}, steps = {round(scene.run.t_end / dt)}"
     print(f"# resolved: h = {scene.h:.6g}, {step}, frames = {output_frames(scene) + 1}")
+    if scene.curved and scene.material.kappa0_table is None:
+        k, w = math.hypot(*scene.material.kappa0), scene.material.omega0
+        print(f"# rest shape: a helix of curvature |κ0| = {k:.6g} and torsion ω0 = {w:.6g}: radius "
+              f"{k / (k * k + w * w):.6g}, pitch {2 * math.pi * w / (k * k + w * w):.6g}")
     u = scene.units
     if u is not None:
         print(f"# physical: {u.describe()}")
