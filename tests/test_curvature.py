@@ -22,7 +22,6 @@ import pytest
 
 from taichirod import layout
 from taichirod.diagnostics import curvature_binormal
-from taichirod.errors import UserError
 from taichirod.scene import scene_from_dict
 from taichirod.simulation import Simulation
 
@@ -395,7 +394,6 @@ def _thermal_arc(nodes=32, kT=0.01, k=0.3):
 
 
 def _elastic_series(ens, sc, t_eq, t_end, every=0.1):
-    from taichirod.simulation import Ensemble  # noqa: F401  (the type of `ens`)
     bend, twist = [], []
     ens.advance_to(t_eq)
     t = t_eq
