@@ -172,9 +172,19 @@ def canonical_director(t: np.ndarray) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _transport(a, b, u):
+def transport(a, b, u):
+    """`elastic.parallel_transport` in NumPy: u rotated by the rotation taking unit a to unit b."""
     c = np.cross(a, b)
     return u + np.cross(c, u) + np.cross(c, np.cross(c, u)) / (1.0 + a @ b)
+
+
+def carried(u, t_old, t_new, angle: float = 0.0) -> np.ndarray:
+    """A director u ⊥ t_old carried to t_new (time-parallel transport) and turned by `angle` about it
+    (`commit_edge0` in NumPy), unit and ⊥ t_new."""
+    v = transport(t_old, t_new, np.asarray(u, dtype=float))
+    v = math.cos(angle) * v + math.sin(angle) * np.cross(t_new, v)
+    v = v - (v @ t_new) * t_new
+    return v / np.linalg.norm(v)
 
 
 def start_director(x: np.ndarray, u0=None, kappa0=None) -> np.ndarray:
@@ -209,7 +219,7 @@ def frames(x: np.ndarray, omega: np.ndarray, u0: np.ndarray, h: float, closed: b
     u = u - (u @ t[0]) * t[0]
     m1[0] = u / np.linalg.norm(u)
     for j in range(1, len(t)):
-        v = _transport(t[j - 1], t[j], m1[j - 1])
+        v = transport(t[j - 1], t[j], m1[j - 1])
         a = h * omega[j]
         m1[j] = math.cos(a) * v + math.sin(a) * np.cross(t[j], v)
     return t, m1, np.cross(t, m1)
@@ -221,28 +231,28 @@ def vertex_edges(n: int, closed: bool):
     return v, (v - 1) % n, v
 
 
-def _seen(x, omega, u0, h, closed):
-    """Per vertex: κb and the two edges' frames."""
-    t, m1, m2 = frames(x, omega, u0, h, closed)
+def _seen(x, frame, closed):
+    """Per vertex: κb and the two edges' frames (`frame` = `frames(...)`)."""
+    _t, m1, m2 = frame
     v, ea, eb = vertex_edges(len(x), closed)
     return v, kb_np(x, closed)[v], (m1[ea], m2[ea]), (m1[eb], m2[eb])
 
 
-def material_curvature(x, omega, u0, h, closed) -> np.ndarray:
+def material_curvature(x, frame, h, closed) -> np.ndarray:
     """The material curvature (κ₁, κ₂) at every node ((n, 2), 0 at an open
     rod's ends), per unit length: the two edges' (κb·m2, −κb·m1) averaged,
-    over h (Bergou 2008)."""
-    v, kb, (m1a, m2a), (m1b, m2b) = _seen(x, omega, u0, h, closed)
+    over h (Bergou 2008). `frame`: `frames(...)` of the same state."""
+    v, kb, (m1a, m2a), (m1b, m2b) = _seen(x, frame, closed)
     out = np.zeros((len(x), 2))
     out[v, 0] = 0.5 * (np.sum(kb * m2a, axis=1) + np.sum(kb * m2b, axis=1)) / h
     out[v, 1] = -0.5 * (np.sum(kb * m1a, axis=1) + np.sum(kb * m1b, axis=1)) / h
     return out
 
 
-def rest_energy(x, omega, u0, h, bending_stiffness, kappa0, closed) -> float:
+def rest_energy(x, frame, h, bending_stiffness, kappa0, closed) -> float:
     """Σ_i (A/2h) ½ Σ_j |κ_i^j − h κ0_i|²: the bending energy about the rest
-    curvature (κ0: (n, 2) per node, read at the vertices)."""
-    v, kb, *seen = _seen(x, omega, u0, h, closed)
+    curvature (κ0: (n, 2) per node, read at the vertices; `frame`: `frames(...)`)."""
+    v, kb, *seen = _seen(x, frame, closed)
     e = 0.0
     for m1, m2 in seen:
         ka = np.stack([np.sum(kb * m2, axis=1), -np.sum(kb * m1, axis=1)], axis=1)

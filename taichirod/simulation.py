@@ -482,10 +482,10 @@ class Simulation:
         h = float(p[layout.P_H])
         a = self.scenes[rod].bending_stiffness
         k0 = np.stack([ws[:, layout.S_K1], ws[:, layout.S_K2]], axis=1)
-        _t, m1, _m2 = curvature.frames(x, omega, u0, h, self.closed)
-        bend = curvature.rest_energy(x, omega, u0, h, a, k0, self.closed)
-        return {"kappa": curvature.material_curvature(x, omega, u0, h, self.closed), "kappa0": k0,
-                "director": m1, "material_angle": curvature.material_angle(x, omega, u0, h, self.closed),
+        frame = curvature.frames(x, omega, u0, h, self.closed)        # once: the loop along the rod
+        bend = curvature.rest_energy(x, frame, h, a, k0, self.closed)
+        return {"kappa": curvature.material_curvature(x, frame, h, self.closed), "kappa0": k0,
+                "director": frame[1], "material_angle": curvature.material_angle(x, omega, u0, h, self.closed),
                 "bending_rest": bend, "rest_energy": bend - diagnostics.bending_energy(x, h, 1.0 / a, self.closed)}
 
     def _end_loads(self, rod, p, x, omega, wf) -> dict:

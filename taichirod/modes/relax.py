@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import curvature
 from .. import layout
 from ..scene import Scene
 from ..simulation import Simulation
@@ -56,10 +57,7 @@ def set_director(sim, u, theta: float = 0.0, x=None) -> None:
     p = sim._par_numpy().copy()
     x = sim.x.to_numpy()[0] if x is None else x
     t = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
-    u = np.asarray(u, dtype=float)
-    u = u - (u @ t) * t
-    u = math.cos(theta) * u + math.sin(theta) * np.cross(t, u)
-    p[:, layout.P_U0:layout.P_U0 + 3] = u / np.linalg.norm(u)
+    p[:, layout.P_U0:layout.P_U0 + 3] = curvature.carried(u, t, t, theta)
     p[:, layout.P_T0N:layout.P_T0N + 3] = t
     sim._set_par(p)
 
@@ -105,12 +103,9 @@ def _newton(scene, rscene, sim, x, om, u, res, force, tol, steps):
             y = lin.y0 + lin.Q @ z
             xn, _, omn, _ = lin.rhs.unpack(y)
             if u is not None:            # edge 0's director carried to the new tangent, turned by the step's θ
-                un = director(sim)
                 t_old = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
                 t_new = (xn[1] - xn[0]) / np.linalg.norm(xn[1] - xn[0])
-                c = np.cross(t_old, t_new)
-                un = un + np.cross(c, un) + np.cross(c, np.cross(c, un)) / (1.0 + t_old @ t_new)
-                set_director(sim, un, float(y[-1]), xn)
+                set_director(sim, curvature.carried(director(sim), t_old, t_new), float(y[-1]), xn)
             sim.set_state(x=xn, v=np.zeros_like(xn), omega=omn, spin=np.zeros(len(omn)), project=True)
             x, om, u = sim.x.to_numpy()[0], sim.omega.to_numpy()[0], director(sim)
             if lk0 is not None:          # the step keeps Lk to first order only: restore it exactly
