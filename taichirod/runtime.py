@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import ctypes
 import io
 import os
 import sys
 import textwrap
 
+import numpy as np
 import taichi as ti
 from taichi.lang import impl, kernel_impl
 from taichi.lang.ast import ast_transformer_utils
@@ -199,3 +201,74 @@ class Launcher:
             return None
         self.sync()
         return self.ret((0,))
+
+
+# -- host views of CPU arrays ------------------------------------------------------------------
+_HOST_DTYPES = {"f64": np.float64, "i32": np.int32, "f32": np.float32}
+
+
+def host_view(arr) -> np.ndarray | None:
+    """A NumPy array over a Taichi ndarray's own memory, or None where there
+    is no such view (a GPU, or Taichi internals other than 1.7's).
+
+    On the CPU an ndarray lives in host memory: reading and writing it
+    through a view costs a memcpy, where `to_numpy`/`from_numpy` launch a
+    kernel each (≈ 0.12 ms per call, and a first launch of ≈ 0.03 s per kind
+    of array in every process). Kernels run to completion before their
+    launch returns on the CPU; `read`/`write` still sync first."""
+    if _STATE["arch"] != "cpu":
+        return None
+    cached = getattr(arr, "_taichirod_view", False)
+    if cached is not False:
+        return cached
+    view = None
+    try:
+        if tuple(ti.__version__[:2]) == (1, 7):
+            dtype = _HOST_DTYPES.get(str(arr.dtype))
+            shape = tuple(int(k) for k in arr.arr.total_shape())
+            per_element = int(np.prod([int(k) for k in arr.arr.element_shape()], dtype=np.int64))
+            if dtype is not None and arr.arr.element_size() == np.dtype(dtype).itemsize * per_element:
+                ptr = impl.get_runtime().prog.get_ndarray_data_ptr_as_int(arr.arr)
+                count = int(np.prod(shape))
+                if ptr and count:
+                    buf = (ctypes.c_byte * (count * np.dtype(dtype).itemsize)).from_address(ptr)
+                    view = np.frombuffer(buf, dtype=dtype).reshape(shape)
+    except Exception:  # noqa: BLE001 - Taichi's internals differ: use its own copies
+        view = None
+    try:
+        arr._taichirod_view = view
+    except AttributeError:
+        pass
+    return view
+
+
+def read(arr) -> np.ndarray:
+    """A NumPy copy of a Taichi ndarray (`to_numpy`, through `host_view` on the CPU)."""
+    view = host_view(arr)
+    if view is None:
+        return arr.to_numpy()
+    ti.sync()
+    return view.copy()
+
+
+def write(arr, values) -> None:
+    """Set a Taichi ndarray from a NumPy array of its shape (`from_numpy`, through `host_view` on the CPU)."""
+    view = host_view(arr)
+    if view is None:
+        arr.from_numpy(np.ascontiguousarray(values))
+        return
+    values = np.asarray(values)
+    if values.shape != view.shape:
+        raise ValueError(f"expected an array of shape {view.shape}, got {values.shape}")
+    ti.sync()
+    view[...] = values
+
+
+def fill(arr, value) -> None:
+    """Set every element of a Taichi ndarray to `value` (`fill`, through `host_view` on the CPU)."""
+    view = host_view(arr)
+    if view is None:
+        arr.fill(value)
+        return
+    ti.sync()
+    view[...] = value

@@ -26,7 +26,7 @@ from .integrators import stage
 from .integrators import stage_lean
 from .integrators.step_size import WHOLE_STEPS_SLACK, adaptive, resolve_dt
 from .regrid import refine
-from .runtime import Launcher, init_taichi, lean_compile
+from .runtime import Launcher, init_taichi, fill, lean_compile, read, write
 from .scene import Scene, scene_from_dict
 
 __all__ = ["BATCH_SHARED", "Ensemble", "Simulation", "adaptive", "resolve_dt"]
@@ -87,7 +87,7 @@ class Simulation:
     def _bead_axes(self):
         """A bead end without an axis keeps its end edge's direction at t = 0 (`ends.*_axis`)."""
         p = self._par_numpy().copy()
-        x = self.x.to_numpy()
+        x = read(self.x)
         changed = False
         for b in range(self.B):
             for k, (i, j) in enumerate(((0, 1), (-2, -1))):
@@ -115,8 +115,8 @@ class Simulation:
         curved = bool(self.feats & layout.F_CURVED)
         self.wv = ti.Vector.ndarray(3, ti.f64, shape=(B, n, layout.NV if curved else layout.V_M1))
         self.ws = ti.ndarray(ti.f64, shape=(B, n, layout.NS if curved else layout.S_K1))
-        self.wv.fill(0.0)
-        self.ws.fill(0.0)
+        fill(self.wv, 0.0)
+        fill(self.ws, 0.0)
         self.cells = ti.ndarray(ti.i32, shape=(B, cells_size(n) if self.contact else 1))
         if self.feats & layout.F_CURVED:
             self._fill_rest_curvature()
@@ -125,7 +125,7 @@ class Simulation:
         """κ0 of each node into the work slots S_K1, S_K2 (they stay for the
         run: no kernel writes them), from each rod's material fraction s/L."""
         n = self.n
-        ws = self.ws.to_numpy()
+        ws = read(self.ws)
         for b, sc in enumerate(self.scenes):
             if self.closed:
                 frac = np.arange(n) / n
@@ -135,13 +135,13 @@ class Simulation:
             k = sc.rest_curvature(frac)
             ws[b, :, layout.S_K1] = k[:, 0]
             ws[b, :, layout.S_K2] = k[:, 1]
-        self.ws.from_numpy(ws)
+        write(self.ws, ws)
 
     def _carry_director(self):
         """Edge 0's material director (P_U0) made ⊥ its current tangent (the
         canonical director on a first call), with P_T0N that tangent; a rod
         whose director is already current is left bit-for-bit as it is."""
-        x = self.x.to_numpy()
+        x = read(self.x)
         p = self._par_numpy().copy()
         ws = None
         changed = False
@@ -155,7 +155,7 @@ class Simulation:
             if np.linalg.norm(u) > 0:
                 p[b, layout.P_U0:layout.P_U0 + 3] = curvature.start_director(x[b], u)
             elif self.scenes[b].rod.shape in ("circle", "arc"):     # a curved start: κ0 turned to its curvature
-                ws = self.ws.to_numpy() if ws is None else ws
+                ws = read(self.ws) if ws is None else ws
                 p[b, layout.P_U0:layout.P_U0 + 3] = curvature.start_director(x[b], None, ws[b, 1, [layout.S_K1, layout.S_K2]])
             else:
                 p[b, layout.P_U0:layout.P_U0 + 3] = curvature.start_director(x[b])
@@ -180,29 +180,44 @@ class Simulation:
         x = self._batched(x, 2)
         if x.shape[1] != self.n:
             self._alloc(x.shape[1])
-        self.x.from_numpy(x)
-        self.v.from_numpy(np.zeros_like(x) if v is None else self._batched(v, 2))
+        write(self.x, x)
+        write(self.v, np.zeros_like(x) if v is None else self._batched(v, 2))
         if omega is not None:
-            self.omega.from_numpy(self._batched(omega, 1))
+            write(self.omega, self._batched(omega, 1))
         if spin is not None:
-            self.spin.from_numpy(self._batched(spin, 1))
-        if project:
-            om = self.omega.to_numpy()
+            write(self.spin, self._batched(spin, 1))
+        if project and not self._constraints_hold(x, v):
+            om = read(self.omega)
             stage.project(self.x, self.v, self.omega, self.wv, self.ws, self.par, 6, self.closed)
-            self.omega.from_numpy(om)
+            write(self.omega, om)
         if self.feats & layout.F_CURVED:
             self._carry_director()
+
+    def _constraints_hold(self, x, v) -> bool:
+        """Whether the projection of `set_state` has nothing to do: every edge
+        at |e_j| = h to round-off (8 ulp), no velocity and no growth (eq. 19
+        then holds with v = 0). A start built exactly (a circle, a line) skips
+        the projection kernel and its first launch."""
+        if v is not None and np.any(np.asarray(v)):
+            return False
+        p = self._par_numpy()
+        if np.any(p[:, layout.P_R]):
+            return False
+        x = self._batched(x, 2)
+        e = (np.roll(x, -1, axis=1) - x) if self.closed else np.diff(x, axis=1)
+        h = p[:, layout.P_H][:, None]
+        return bool(np.all(np.abs(np.linalg.norm(e, axis=2) - h) <= 8.0 * np.finfo(float).eps * h))
 
     # -- time stepping ------------------------------------------------------
     def _par_numpy(self) -> np.ndarray:
         """A NumPy copy of the parameter array, cached until a kernel or a
         setter writes it (each copy is a kernel launch, ~1 ms)."""
         if self._par_cache is None:
-            self._par_cache = self.par.to_numpy()
+            self._par_cache = read(self.par)
         return self._par_cache
 
     def _set_par(self, p: np.ndarray) -> None:
-        self.par.from_numpy(p)
+        write(self.par, p)
         self._par_cache = None
         self._clock = None
 
@@ -371,7 +386,7 @@ class Simulation:
         while t < t_end - ROUNDOFF_SLACK:
             t += every
             self.advance_to(t)
-            xs.append(self.x.to_numpy())
+            xs.append(read(self.x))
         return np.asarray(xs)
 
     # -- regridding (paper section 5, numerics §8) ---------------------------
@@ -385,7 +400,7 @@ class Simulation:
         open rod's new values get one uniform shift that makes the trapezoid
         total exact). Spin: linear in the edge index, conserving Σ h m.
         """
-        xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
+        xs, vs, oms, sps = (read(a) for a in (self.x, self.v, self.omega, self.spin))
         rods = [refine(xs[b], vs[b], oms[b], sps[b], self.closed) for b in range(self.B)]
         x, v, omega, spin = (np.stack([r[k] for r in rods]) for k in range(4))
         p = self._par_numpy().copy()
@@ -404,8 +419,8 @@ class Simulation:
         (a single rod's arrays are stored without the batch axis)."""
         pick = (lambda a: a[0]) if self.B == 1 else (lambda a: a)
         return {
-            "x": pick(self.x.to_numpy()), "v": pick(self.v.to_numpy()), "omega": pick(self.omega.to_numpy()),
-            "spin": pick(self.spin.to_numpy()), "par": pick(self._par_numpy().copy()),
+            "x": pick(read(self.x)), "v": pick(read(self.v)), "omega": pick(read(self.omega)),
+            "spin": pick(read(self.spin)), "par": pick(self._par_numpy().copy()),
             "t0": np.float64(self.t0), "nsteps": np.int64(self._nsteps), "dt": np.float64(self._dt),
             "h_grid": np.float64(self.h_grid), "regrids": np.int64(self.regrids),
             "t_grid": np.float64(self.t_grid), "t": np.float64(self.t),
@@ -426,6 +441,20 @@ class Simulation:
 
     # -- output -------------------------------------------------------------
     def _evaluate(self):
+        """The right-hand side at the current state (tension, forces, contact
+        energy; overdamped: ẋ into v). The implicit serial path evaluates
+        through its step kernel (`imex.attempts` with max_attempts < 0): no
+        second large kernel to load at the first snapshot. An inertial curved
+        rod keeps the RK4 right-hand side: its lean evaluation leaves the rest
+        curvature's moment out of ṁ (S_TQ, explicit in the IMEX step), which the
+        snapshot's rates carry."""
+        lean = self.scene.overdamped or self.feats & layout.F_ENDS
+        if self.implicit and not self._parallel() and (lean or not self.feats & layout.F_CURVED):
+            with lean_compile():
+                self._implicit_launch(self.t, -1)
+            self._par_cache = None
+            self._clock = None
+            return
         args = (self.x, self.v, self.omega, self.spin, self.wv, self.ws, self.par, self.cells, self.closed, self.feats)
         if self.scene.overdamped or self.feats & layout.F_ENDS:
             with lean_compile():
@@ -444,10 +473,10 @@ class Simulation:
         copy of the arrays."""
         rods = range(self.B) if rods is None else rods
         self._evaluate()
-        xs, vs, oms, sps = (a.to_numpy() for a in (self.x, self.v, self.omega, self.spin))
-        ws, par = self.ws.to_numpy(), self._par_numpy()
+        xs, vs, oms, sps = (read(a) for a in (self.x, self.v, self.omega, self.spin))
+        ws, par = read(self.ws), self._par_numpy()
         ne = self.n if self.closed else self.n - 1
-        wf = self.wv.to_numpy()[:, :, layout.V_F] if self.feats & layout.F_ENDS else None
+        wf = read(self.wv)[:, :, layout.V_F] if self.feats & layout.F_ENDS else None
         rows_by_excl = {}      # one min-distance launch per distinct exclusion, not per rod
         out = []
         for rod in rods:
@@ -533,13 +562,13 @@ class Simulation:
         `cache` holds the positions of all rods, copied once per snapshot."""
         cache = {} if cache is None else cache
         if "x" not in cache:
-            cache["x"] = self.x.to_numpy()
+            cache["x"] = read(self.x)
         return diagnostics.min_distance(cache["x"][rod], excl, self.closed)
 
     def forces(self, rod: int = 0) -> np.ndarray:
         """Node forces q (everything but tension) at the current state."""
         self._evaluate()
-        return self.wv.to_numpy()[rod, :, layout.V_Q].copy()
+        return read(self.wv)[rod, :, layout.V_Q].copy()
 
     def diagnostics(self, snap: dict | None = None, rod: int = 0) -> dict:
         """The diagnostics columns (`diagnostics.COLUMNS`) of one rod at the

@@ -31,8 +31,10 @@ Four ways to the same sum (`writhe(..., method=...)`):
   An approximation: measured error at θ = 0.3 (N = 4096..16384) ≈ 1e-4
   on a writhing ring, 2e-3 on a random knot, 3e-2 on a trefoil, 2e-1 on a
   tight supercoil (the first-order expansion's relative error, ~θ², falls
-  on the far pairs that carry the writhe); O(N log N) but ~0.1 s at
-  N = 4096 in NumPy.
+  on the far pairs that carry the writhe); O(N log N). Its near field (the
+  leaf pairs, most of the work) is summed in NumPy by "tree" and by a
+  Taichi kernel (`_leaf_rows`, the same pairs) in "auto": 0.14 s against
+  0.04 s at N = 16384 (`benchmarks/bench_diagnostics.py`).
 * "auto" (the default), exact to round-off: "exact" up to
   `EXACT_MAX_NODES` nodes, the Taichi kernel above; on a closed curve from
   `TREE_MIN_NODES` nodes the tree sum made exact by Fuller's theorem
@@ -118,6 +120,30 @@ def _link_rows(p: PTS, q: PTS, rows: ROW):
         for j in range(m):
             acc += solid_angle(p[i], p[(i + 1) % n], q[j], q[(j + 1) % m])
         rows[i] = acc
+
+
+IDX = ti.types.ndarray(dtype=ti.i32, ndim=1)
+
+
+@ti.kernel
+def _leaf_rows(a: PTS, b: PTS, lo_a: IDX, hi_a: IDX, lo_b: IDX, hi_b: IDX, closed: ti.i32, same: ti.i32, rows: ROW):
+    """The tree sum's near field: row k = Σ Ω over the segment pairs of leaf
+    pair k (segments a[i]→b[i]; i < j when `same`), adjacent pairs left out."""
+    ns = a.shape[0]
+    for k in range(lo_a.shape[0]):
+        acc = 0.0
+        for i in range(lo_a[k], hi_a[k]):
+            j0 = lo_b[k]
+            if same:
+                j0 = ti.max(j0, i + 1)
+            for j in range(j0, hi_b[k]):
+                sep = ti.abs(i - j)
+                ok = sep > 1
+                if closed:
+                    ok = ok and sep != ns - 1
+                if ok:
+                    acc += solid_angle(a[i], b[i], a[j], b[j])
+        rows[k] = acc
 
 
 # Method "auto": the NumPy double sum up to this many nodes (no kernel to
@@ -299,8 +325,23 @@ def _leaf_pairs_sum(a, b, lo_a, hi_a, lo_b, hi_b, leaf, ns, closed, same):
     return total
 
 
-def _tree_sum(p: np.ndarray, closed: bool, theta: float, leaf: int, max_run: int | None = None) -> float:
-    """Barnes–Hut estimate of the writhe (see the module docstring)."""
+def _leaf_pairs_kernel(a, b, lo_a, hi_a, lo_b, hi_b, closed, same):
+    """`_leaf_pairs_sum` through the `_leaf_rows` kernel (rows added in NumPy: deterministic)."""
+    init_taichi()
+    if len(lo_a) == 0:
+        return 0.0
+    pa, pb = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T)
+    rows = np.zeros(len(lo_a), dtype=np.float64)
+    idx = [np.ascontiguousarray(v, dtype=np.int32) for v in (lo_a, hi_a, lo_b, hi_b)]
+    _leaf_rows(pa, pb, *idx, int(bool(closed)), int(bool(same)), rows)
+    return float(np.sum(rows))
+
+
+def _tree_sum(p: np.ndarray, closed: bool, theta: float, leaf: int, max_run: int | None = None,
+              kernel: bool = False) -> float:
+    """Barnes–Hut estimate of the writhe (see the module docstring). `kernel`:
+    the near field through the `_leaf_rows` Taichi kernel (the same sum, ≈ 10×
+    faster than NumPy at N = 16384), else in NumPy."""
     a, b = _segments(p, closed)
     ns = a.shape[1]
     t = _tree_nodes(a, b, leaf)
@@ -327,8 +368,12 @@ def _tree_sum(p: np.ndarray, closed: bool, theta: float, leaf: int, max_run: int
         pb = np.concatenate([xb, xb, left[yb], right[yb]])
     na, nb = np.concatenate(near_a), np.concatenate(near_b)
     leaves = np.flatnonzero(left < 0)
-    near = _leaf_pairs_sum(a, b, lo[na], hi[na], lo[nb], hi[nb], leaf, ns, closed, False)
-    near += _leaf_pairs_sum(a, b, lo[leaves], hi[leaves], lo[leaves], hi[leaves], leaf, ns, closed, True)
+    if kernel:
+        near = _leaf_pairs_kernel(a, b, lo[na], hi[na], lo[nb], hi[nb], closed, False)
+        near += _leaf_pairs_kernel(a, b, lo[leaves], hi[leaves], lo[leaves], hi[leaves], closed, True)
+    else:
+        near = _leaf_pairs_sum(a, b, lo[na], hi[na], lo[nb], hi[nb], leaf, ns, closed, False)
+        near += _leaf_pairs_sum(a, b, lo[leaves], hi[leaves], lo[leaves], hi[leaves], leaf, ns, closed, True)
     return 2.0 * (near + far) / (4.0 * math.pi)
 
 
@@ -395,7 +440,7 @@ def writhe(points, closed: bool = True, method: str = "auto", theta: float = TRE
         return _exact_sum(p, closed)
     if method == "taichi" or (method == "auto" and (not closed or n < TREE_MIN_NODES)):
         return _writhe_taichi(p, closed)
-    estimate = _tree_sum(p, closed, theta, TREE_LEAF)
+    estimate = _tree_sum(p, closed, theta, TREE_LEAF, kernel=method == "auto")
     if method == "tree":
         return estimate
     mod2 = closed_writhe_mod2(p)

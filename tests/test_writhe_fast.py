@@ -119,3 +119,16 @@ def test_min_distance_equals_kernel(name, closed, n):
         ref = float(rows.min())
         ref = math.inf if ref >= 1e299 else ref
         assert min_distance(x, excl, closed) == ref, (excl, min_distance(x, excl, closed), ref)
+
+
+@pytest.mark.parametrize("name", CURVES)
+def test_tree_near_field_kernel_equals_numpy(name):
+    # The "auto" tree sum takes its near field (the leaf pairs) from the `_leaf_rows` kernel, "tree" from
+    # NumPy: the same pairs in another order, |Δ| ≤ 1e-10 (measured ≤ 1e-14); the whole tree sum against the
+    # exact double sum within the tree's own error at θ = 0.3 (< 0.5, the snapping tolerance).
+    init_taichi()
+    x = CURVES[name](1200)
+    a = W._tree_sum(x, True, W.TREE_THETA, W.TREE_LEAF, kernel=False)
+    b = W._tree_sum(x, True, W.TREE_THETA, W.TREE_LEAF, kernel=True)
+    assert abs(a - b) < 1e-10, (a, b)
+    assert abs(b - W.writhe(x, method="exact")) < 0.5

@@ -75,7 +75,7 @@ from .arrays import INT2, SCA2, SCA3, VEC2, VEC3
 from .imex_control import begin_attempt, error_estimate, finish_attempt, stage_energy
 from .imex_terms import (DELTA, GAMMA, dilution, dminus_spin, exact_total_twist, implicit_stage, linear_bending,
                          start_frames, twist_diffusion)
-from .stage import held_velocity
+from .stage import held_velocity, load_stage
 from .stage_lean import evaluate_stage_lean
 from ..tridiagonal import is_held
 
@@ -135,7 +135,7 @@ def edge0_angle(ws: ti.template(), par: ti.template(), b0, b1, s, explicit_weigh
 @ti.func
 def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
                   ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
-                  closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
+                  closed: ti.template(), feats: ti.template(), serial: ti.template() = False, evaluate_only=0):
     """Stage s of the attempt (s = 0: at yₙ, s = 1: at Y2): f there, E = f − I,
     the next stage's base Y*, and its implicit solve:
       s = 0:  Y* = yₙ + γdt E(yₙ)                                   → Y2,
@@ -143,17 +143,20 @@ def attempt_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     E_x = 0 (ẋ = v is implicit) and E_m = 0 (the twist waves are); the
     geometric twist is not a rate here but the exact change of each implicit
     stage (`geometric_twist`), so the explicit twist rate left is the dilution −rω.
-    Thermal runs (F_THERMAL) take the scheme of `thermal_stage` instead (one stage, or two with F_TMID)."""
+    Thermal runs (F_THERMAL) take the scheme of `thermal_stage` instead (one stage, or two with F_TMID).
+    `evaluate_only` (serial loops only, a run-time value): f at the loaded
+    state and nothing else (`Simulation.snapshots`' evaluation through the
+    step's own kernel and the one inlined copy of the right-hand side)."""
     if ti.static(feats & layout.F_THERMAL):
-        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial)
+        thermal_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial, evaluate_only)
     else:
-        ars_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial)
+        ars_stage(x, v, omega, spin, wv, ws, par, cells, b0, b1, s, closed, feats, serial, evaluate_only)
 
 
 @ti.func
 def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
                   ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s, closed: ti.template(),
-                  feats: ti.template(), serial: ti.template() = False):
+                  feats: ti.template(), serial: ti.template() = False, evaluate_only=0):
     """The thermal step (F_THERMAL). The linear implicit part I takes the
     trapezoidal rule, E (with the step's noise, frozen over the step, and the
     Fixman force in it) explicit Euler or, with F_TMID, the explicit midpoint:
@@ -173,8 +176,20 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
     would under-sample them by ~2/(λdt). The explicit part decides the bias:
     Euler's amplification |1 + iωdt|² = 1 + (ωdt)² pumps energy into every
     mode E moves at first order in dt, the midpoint's 1 + (ωdt)⁴/4 at third."""
+    evaluate_stage_lean(wv, ws, par, cells, b0, b1, x.shape[1], closed, feats, serial)
+    if ti.static(serial):
+        if evaluate_only == 0:
+            _thermal_update(x, v, omega, spin, wv, ws, par, b0, b1, s, closed, feats, serial)
+    else:
+        _thermal_update(x, v, omega, spin, wv, ws, par, b0, b1, s, closed, feats, serial)
+
+
+@ti.func
+def _thermal_update(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+                    ws: ti.template(), par: ti.template(), b0, b1, s, closed: ti.template(), feats: ti.template(),
+                    serial: ti.template()):
+    """`thermal_stage` after its evaluation: the stage's base and its implicit solve."""
     n = x.shape[1]
-    evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)
     linear_bending(wv, par, layout.V_XS, layout.V_KX2, b0, b1, n, closed, feats)
     if ti.static(feats & layout.F_CURVED):
         edge0_angle(ws, par, b0, b1, s, True, feats)
@@ -235,13 +250,26 @@ def thermal_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin
 @ti.func
 def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
               ws: ti.template(), par: ti.template(), cells: ti.template(), b0, b1, s,
-              closed: ti.template(), feats: ti.template(), serial: ti.template() = False):
+              closed: ti.template(), feats: ti.template(), serial: ti.template() = False, evaluate_only=0):
     """`attempt_stage` of ARS(2,2,2)."""
     n = x.shape[1]
     for b, i in ti.ndrange((b0, b1), n):
         if s == 1:
             ws[b, i, layout.S_M2] = ws[b, i, layout.S_MS]
     evaluate_stage_lean(wv, ws, par, cells, b0, b1, n, closed, feats, serial)   # serial: `stage.evaluate_stage_lean`
+    if ti.static(serial):
+        if evaluate_only == 0:
+            _ars_update(x, v, omega, spin, wv, ws, par, b0, b1, s, closed, feats, serial)
+    else:
+        _ars_update(x, v, omega, spin, wv, ws, par, b0, b1, s, closed, feats, serial)
+
+
+@ti.func
+def _ars_update(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
+                ws: ti.template(), par: ti.template(), b0, b1, s, closed: ti.template(), feats: ti.template(),
+                serial: ti.template()):
+    """`ars_stage` after its evaluation: E = f − I, the next stage's base and its implicit solve."""
+    n = x.shape[1]
     linear_bending(wv, par, layout.V_XS, layout.V_KX2, b0, b1, n, closed, feats)
     if ti.static(feats & layout.F_CURVED):
         edge0_angle(ws, par, b0, b1, s, False, feats)
@@ -316,18 +344,36 @@ def ars_stage(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti
 def attempts(x: ti.template(), v: ti.template(), omega: ti.template(), spin: ti.template(), wv: ti.template(),
              ws: ti.template(), par: ti.template(), cells: ti.template(), b, t_target, max_attempts,
              closed: ti.template(), feats: ti.template()):
-    """Rod b to t_target (or max_attempts attempts), loops serial."""
+    """Rod b to t_target (or max_attempts attempts), loops serial.
+
+    max_attempts < 0: no step, the evaluation at the current state only (the
+    state loaded into the stage slots, f there through the stage's own call
+    of the right-hand side, ẋ into v: overdamped, the velocity field; inertial, v
+    itself): what `Simulation.snapshots` reads, without a kernel of its own."""
+    n = x.shape[1]
     k = 0
-    while par[b, layout.P_T] < t_target and k < max_attempts and par[b, layout.P_FAIL] == 0.0:
-        attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed, feats)
+    evaluate_only = 0
+    if max_attempts < 0:
+        evaluate_only = 1
+    while (par[b, layout.P_T] < t_target and k < max_attempts and par[b, layout.P_FAIL] == 0.0) \
+            or (evaluate_only == 1 and k == 0):
         nst = 2
         if ti.static((feats & layout.F_THERMAL) and not (feats & layout.F_TMID)):
             nst = 1
+        if evaluate_only == 1:
+            load_stage(x, v, omega, spin, wv, ws, b, b + 1, n, 0.0, 1, True)
+            nst = 1
+        else:
+            attempt_begin(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, closed, feats)
         for s in range(nst):
-            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats, True)
-        error_estimate(x, omega, ws, wv, par, b, b + 1, x.shape[1], closed, feats)
-        finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, feats)
+            attempt_stage(x, v, omega, spin, wv, ws, par, cells, b, b + 1, s, closed, feats, True, evaluate_only)
+        if evaluate_only == 0:
+            error_estimate(x, omega, ws, wv, par, b, b + 1, n, closed, feats)
+            finish_attempt(x, v, omega, spin, wv, ws, par, b, b + 1, t_target, feats)
         k += 1
+    if evaluate_only == 1:
+        for i in range(n):
+            v[b, i] = wv[b, i, layout.V_KX]
 
 
 @ti.func
