@@ -149,7 +149,14 @@ def correct_cyclic(ws: ti.template(), par: ti.template(), arr: ti.template(), s:
             for q in range(4):
                 acc += c[k, q] * ws[b, p[q], z0 + l]
             g[k, l] += acc
-    m = _inverse4(g) @ c      # w = M y_P
+    gi = _inverse4(g)
+    m = ti.Matrix.zero(ti.f64, 4, 4)          # w = M y_P, M = G⁻¹C: run-time loops, not the unrolled `@`
+    for k in range(4):
+        for l in range(4):
+            acc = 0.0
+            for q in range(4):
+                acc += gi[k, q] * c[q, l]
+            m[k, l] = acc
     y0 = arr[b, p[0], s]
     y1 = arr[b, p[1], s]
     y2 = arr[b, p[2], s]

@@ -21,7 +21,6 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-import meshio
 import numpy as np
 
 from .diagnostics import COLUMNS
@@ -82,7 +81,9 @@ def node_average(edge_values: np.ndarray, n: int, closed: bool) -> np.ndarray:
     return out
 
 
-def snapshot_mesh(snap: dict, closed: bool) -> meshio.Mesh:
+def snapshot_mesh(snap: dict, closed: bool) -> "meshio.Mesh":
+    import meshio                      # here, not at import: ≈ 50 ms of every process that writes no frame
+
     x = snap["x"]
     n = len(x)
     point_data = {
@@ -106,6 +107,8 @@ def write_vtu(path: Path, snap: dict, closed: bool, fsync: bool = True) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.vtu")
     try:
+        import meshio
+
         meshio.write(tmp, snapshot_mesh(snap, closed), file_format="vtu", binary=True)
         if fsync:
             fsync_path(tmp)

@@ -176,10 +176,13 @@ class Simulation:
     def set_state(self, x, v=None, omega=None, spin=None, project: bool = False):
         """Load NumPy state arrays ((N,3)/(N,) for one rod, (B,N,3)/(B,N) for a
         batch); `project=True` puts x exactly onto |e_j| = h and v onto the
-        velocity constraint (ω is left as given)."""
+        velocity constraint (ω is left as given). A closed rod is first scaled
+        about its centroid to the mean edge length h (`_scaled_to_h`)."""
         x = self._batched(x, 2)
         if x.shape[1] != self.n:
             self._alloc(x.shape[1])
+        if project and self.closed:
+            x = self._scaled_to_h(x)
         write(self.x, x)
         write(self.v, np.zeros_like(x) if v is None else self._batched(v, 2))
         if omega is not None:
@@ -192,6 +195,25 @@ class Simulation:
             write(self.omega, om)
         if self.feats & layout.F_CURVED:
             self._carry_director()
+
+    def _scaled_to_h(self, x):
+        """x scaled about each rod's centroid so that its mean edge length is h.
+        The projection's Newton steps would otherwise take out a mean stretch
+        (a perturbed ring's) through the ring's breathing mode, whose
+        eigenvalue in the tension matrix is only ~κ²h² of its largest: the
+        round-off of that step grows as N⁴ in the curvature, and at N = 16384
+        a 2 % perturbation started with curvature noise of 0.7 of the ring's
+        own (bending energy +8 %) that no step size could integrate. A
+        uniform scaling is that mode's exact correction; Newton is left with
+        the rest."""
+        p = self._par_numpy()
+        e = np.roll(x, -1, axis=1) - x
+        mean = np.linalg.norm(e, axis=2).mean(axis=1)
+        h = p[:, layout.P_H]
+        if np.all(np.abs(mean - h) <= 8.0 * np.finfo(float).eps * h):
+            return x
+        c = x.mean(axis=1, keepdims=True)
+        return c + (x - c) * (h / mean)[:, None, None]
 
     def _constraints_hold(self, x, v) -> bool:
         """Whether the projection of `set_state` has nothing to do: every edge

@@ -23,8 +23,13 @@ C_CURV_OD = 0.01
 SAFETY_OD = 0.4
 LADDER = 8                 # adaptive steps are dt_max·2^(−k/8): factorisations reused while k stays
 CEIL_DROP = 0.7            # an energy rise drops the learned step ceiling to 0.7× the step
-CEIL_RELAX = 1.003          # per accepted step (1.03 recovers from a start transient 6× sooner at N = 8192, but its
-                            # rejections near the limit bias the overdamped growth rates: test_overdamped)
+CEIL_RELAX = 1.003          # per accepted step right after a rise (1.03 throughout recovers from a start transient
+                            # 6× sooner at N = 8192, but its rejections near the limit bias the overdamped growth
+                            # rates: test_overdamped) ...
+CEIL_STREAK = 50.0          # ... and CEIL_RELAX^(1 + k/CEIL_STREAK) after k accepted steps without a rise: a ceiling
+                            # learned in a start transient is forgotten within a few hundred steps, while rises that
+                            # recur near a real limit keep the relaxation slow
+RELAX_POWER_MAX = 200.0     # at most ×1.82 per step
 TINY = 1e-300               # keeps a division by a vanishing rate (or an equality of energies) finite
 STEP_SLACK = 1e-9           # a step on a rung, or a remainder of one step, up to round-off counts as one
 ERR_NEGLIGIBLE = 1e-30      # an error estimate below this grows the step at the most (GROW_MAX)
@@ -267,6 +272,7 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
             if rise:
                 ok = False
                 par[b, layout.P_DT_CEIL] = CEIL_DROP * dt
+                par[b, layout.P_STREAK] = 0.0
             if not adaptive:
                 ok = True
             par[b, layout.P_ACCEPT] = 1.0 if ok else 0.0
@@ -284,7 +290,11 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                 par[b, layout.P_NACC] += 1.0
                 par[b, layout.P_EDROP] = ti.max(par[b, layout.P_E0] - par[b, layout.P_E1], 0.0)
                 if adaptive:
-                    par[b, layout.P_DT_CEIL] = ti.min(par[b, layout.P_DT_CEIL] * CEIL_RELAX, par[b, layout.P_DT_MAX])
+                    if par[b, layout.P_DT_CEIL] < par[b, layout.P_DT_MAX]:
+                        streak = par[b, layout.P_STREAK] + 1.0
+                        par[b, layout.P_STREAK] = streak
+                        relax = ti.exp(ti.log(CEIL_RELAX) * ti.min(1.0 + streak / CEIL_STREAK, RELAX_POWER_MAX))
+                        par[b, layout.P_DT_CEIL] = ti.min(par[b, layout.P_DT_CEIL] * relax, par[b, layout.P_DT_MAX])
                     new = dt * ti.min(ti.max(fac, SHRINK_MIN), GROW_MAX)
                     if par[b, layout.P_CLIP] > 0.0:
                         # a step shortened to land on a target says nothing against the proposal, and
