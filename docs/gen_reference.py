@@ -69,6 +69,8 @@ NOTES = {
     "run.dt_safety": "The RK4 step is also capped by twist waves (dt ≤ h), contact and drag (dt ≤ 1/η).",
     "run.output_interval": "At most `run.t_end`.",
     "physical.supercoiling": "It is a plain number, not a quantity with a unit.",
+    "physical.salt": "Sets `contact.debye_length` and `contact.dh_strength` (Stigter's effective charge of DNA); "
+                     "needs `contact.enabled`. See [Contact](../physics/contact.md#screened-electrostatics).",
 }
 
 # What a default of None resolves to.
@@ -85,6 +87,7 @@ DEFAULT_NOTE = {
     **{f"physical.{k}": "—" for k in ("contour_length", "bending_persistence", "bending_stiffness",
                                       "twist_persistence", "twist_stiffness", "radius", "t_end",
                                       "output_interval", "supercoiling")},
+    "physical.salt": "— (no screened electrostatics)",
     "physical.hydrodynamic_radius": "`physical.radius`",
     "physical.viscosity": "`\"0.89 mPa s\"` (water at 25 °C)",
     "physical.temperature": "`\"298.15 K\"`",

@@ -42,7 +42,12 @@ def rod_parameters(scene: Scene) -> np.ndarray:
     p[layout.P_CRAD] = a
     p[layout.P_CSTR] = scene.contact.strength / (scene.material.gamma * a ** 3)
     p[layout.P_CEXCL] = scene.contact_exclusion_nodes
-    p[layout.P_CCUT] = scene.contact.cutoff * 2.0 * a
+    p[layout.P_CCUT] = p[layout.P_R10C] = scene.contact.cutoff * 2.0 * a
+    if scene.contact.debye_length > 0.0:          # Debye–Hückel: the hash's cell is the larger cutoff
+        p[layout.P_DHQ] = scene.contact.dh_strength
+        p[layout.P_DHL] = scene.contact.debye_length
+        p[layout.P_DHC] = scene.dh_cutoff_distance
+        p[layout.P_CCUT] = max(p[layout.P_R10C], p[layout.P_DHC])
     if scene.has_ends:
         for k, w in enumerate(("start", "end")):
             p[layout.P_HOLD0 + k] = scene.held_nodes(w)

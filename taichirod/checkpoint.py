@@ -32,8 +32,9 @@ from .errors import UserError
 
 CHECKPOINT_NAME = "checkpoint.npz"
 FORMAT = "taichirod-checkpoint"
-FORMAT_VERSION = 6          # 2: the implicit integrator's state in `par`, `t` stored; 3: [ends] slots in `par`; 4: [thermal] slots;
-                            # 5: the rest curvature's frame and the travelling ends in `par`; 6: the step ceiling's streak (P_STREAK)
+FORMAT_VERSION = 7          # 2: the implicit integrator's state in `par`, `t` stored; 3: [ends] slots in `par`; 4: [thermal] slots;
+                            # 5: the rest curvature's frame and the travelling ends in `par`; 6: the step ceiling's streak (P_STREAK);
+                            # 7: the Debye–Hückel law's slots
 
 # why a checkpoint was written
 PERIODIC, FINAL, INTERRUPT, BLOWUP, INITIAL = "periodic", "final", "interrupt", "blowup", "initial"

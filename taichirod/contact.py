@@ -11,6 +11,15 @@ cutoff r_c), with u = r/(2a), a the filament radius:
 energy density of curvature 1/a per unit length). Pairs fewer than
 `exclusion` nodes apart along the rod are skipped.
 
+Screened electrostatics (`[contact] debye_length`, `dh_strength`, or `[physical] salt`) add a
+Debye–Hückel repulsion between the same pairs (`screened_pair`; the constants in
+`taichirod.electrostatics`):
+
+    U(r) = q h² φ(r) S(r),  φ(r) = e^{−r/λ}/r,  q = kT·l_B·ν²,
+
+switched smoothly to zero (S) over [r_D − 2λ, r_D], r_D = dh_cutoff·λ. The hash's cell is then
+the larger cutoff.
+
 Neighbours come from a spatial hash rebuilt from the stage positions in
 every RK stage: cell size r_c, a counting sort of the nodes into M = 2^k ≥ 2N
 buckets (serial per rod, so bucket order is node order and the force sums
@@ -118,17 +127,47 @@ def build_hash(wv: ti.template(), par: ti.template(), cells: ti.template(), b0, 
 
 
 @ti.func
+def screened_pair(r, d, lam, rc, qh2):
+    """(force on the first point, pair energy) of the Debye–Hückel law at separation vector r,
+    |r| = d < r_c: U = q h² φ(d) S(d), φ(r) = e^{−r/λ}/r, switched off smoothly over the last two
+    Debye lengths (S = 1 − 10t³ + 15t⁴ − 6t⁵, t = (d − r_s)/(r_c − r_s), r_s = r_c − 2λ: force and
+    its derivative continuous; a force shift would subtract φ(r_c) from every pair within r_c, an
+    error that grows as r_c² for two crossing strands)."""
+    phi = ti.exp(-d / lam) / d
+    g = phi * (1.0 / d + 1.0 / lam)          # −φ'(d)
+    sw = 1.0
+    dsw = 0.0
+    rs = rc - 2.0 * lam
+    if d > rs:
+        t = (d - rs) / (rc - rs)
+        sw = 1.0 - t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+        dsw = -30.0 * t * t * (1.0 - t) * (1.0 - t) / (rc - rs)
+    return (qh2 * (g * sw - phi * dsw) / d) * r, qh2 * phi * sw
+
+
+@ti.func
 def pair_term(wv: ti.template(), par: ti.template(), b, i, j, n, closed: ti.template()):
-    """(force on i, pair energy, 1) from node j if the pair interacts, else zeros."""
+    """(force on i, pair energy, 1) from node j if the pair interacts (within the cutoff of the
+    r⁻¹⁰ law or of the Debye–Hückel law), else zeros."""
     rc = par[b, layout.P_CCUT]
     df = ti.Vector([0.0, 0.0, 0.0])
     de = 0.0
     hit = 0
     if arc_separation(i, j, n, closed) > ti.cast(par[b, layout.P_CEXCL], ti.i32):
         r = wv[b, i, layout.V_XS] - wv[b, j, layout.V_XS]
-        if r.dot(r) < rc * rc:
-            kh2 = par[b, layout.P_CSTR] * par[b, layout.P_H] * par[b, layout.P_H]
-            df, de = pair_force(r, 2.0 * par[b, layout.P_CRAD], rc, kh2)
+        rr = r.dot(r)
+        if rr < rc * rc:
+            rc10 = par[b, layout.P_R10C]
+            if rr < rc10 * rc10:
+                kh2 = par[b, layout.P_CSTR] * par[b, layout.P_H] * par[b, layout.P_H]
+                df, de = pair_force(r, 2.0 * par[b, layout.P_CRAD], rc10, kh2)
+            q = par[b, layout.P_DHQ]
+            if q > 0.0:
+                rcd = par[b, layout.P_DHC]
+                if rr < rcd * rcd:
+                    dfs, des = screened_pair(r, ti.sqrt(rr), par[b, layout.P_DHL], rcd, q * par[b, layout.P_H] ** 2)
+                    df += dfs
+                    de += des
             hit = 1
     return df, de, hit
 
@@ -250,9 +289,12 @@ def min_distance_rows(x: VEC2, excl: ti.i32, rows: SCA2, closed: ti.template()):
 
 
 def probe(x, radius: float, strength: float = 1.0, cutoff: float = 1.5, exclusion_nodes: int = 3, h: float = 1.0,
-          gamma: float = 1.0, closed: bool = True, use_hash: bool = True):
+          gamma: float = 1.0, closed: bool = True, use_hash: bool = True, debye_length: float = 0.0,
+          dh_strength: float = 0.0, dh_cutoff: float = 10.0):
     """Contact forces of one rod at NumPy positions x (N, 3), by the hash or
-    by brute force: returns dict(force (N,3), energy (N,), count (N,), jsum (N,))."""
+    by brute force: returns dict(force (N,3), energy (N,), count (N,), jsum (N,)).
+    With `debye_length` > 0 and `dh_strength` q > 0 the Debye–Hückel law is added
+    (cutoff `dh_cutoff` Debye lengths), as `[contact]` sets it."""
     init_taichi()
     x = np.ascontiguousarray(x, dtype=np.float64)
     n = len(x)
@@ -261,7 +303,12 @@ def probe(x, radius: float, strength: float = 1.0, cutoff: float = 1.5, exclusio
     par[0, layout.P_CRAD] = radius
     par[0, layout.P_CSTR] = strength / (gamma * radius ** 3)
     par[0, layout.P_CEXCL] = exclusion_nodes
-    par[0, layout.P_CCUT] = cutoff * 2.0 * radius
+    par[0, layout.P_CCUT] = par[0, layout.P_R10C] = cutoff * 2.0 * radius
+    if debye_length > 0.0 and dh_strength > 0.0:
+        par[0, layout.P_DHQ] = dh_strength
+        par[0, layout.P_DHL] = debye_length
+        par[0, layout.P_DHC] = dh_cutoff * debye_length
+        par[0, layout.P_CCUT] = max(par[0, layout.P_R10C], par[0, layout.P_DHC])
     wv = ti.Vector.ndarray(3, ti.f64, shape=(1, n, layout.NV))
     cells = np.zeros((1, cells_size(n)), dtype=np.int32)
     force = np.zeros((1, n, 3))

@@ -195,4 +195,9 @@ P_AX1 = 99
 P_KAL0 = 102    # K at the start, at the end (0: no bead)
 P_KAL1 = 103
 P_STREAK = 104  # accepted steps since the last energy rise (the ceiling relaxes faster the longer the streak)
-NP = 105
+# screened electrostatics ([contact] debye_length, dh_strength; `taichirod.electrostatics`)
+P_R10C = 105    # the r⁻¹⁰ law's cutoff (P_CCUT, the hash's cell, is the larger of it and P_DHC)
+P_DHQ = 106     # Debye–Hückel strength q = kT·l_B·ν² (0: none): pair energy q h² e^{−r/λ}/r
+P_DHL = 107     # the Debye length λ
+P_DHC = 108     # the Debye–Hückel cutoff
+NP = 109

@@ -35,6 +35,7 @@ import re
 from dataclasses import dataclass
 from decimal import Decimal
 
+from . import electrostatics as es
 from .errors import SceneError
 
 # Values are read as decimals and scaled by exact decimal unit factors, then
@@ -59,6 +60,9 @@ TORQUE = {"N m": _D(1), "J": _D(1), "pN nm": _D("1e-21"), "kT": None}       # kT
 FORCE_PER_LENGTH = {"N/m": _D(1), "pN/nm": _D("1e-3"), "pN/um": _D("1e-6"), "pN/µm": _D("1e-6")}
 INVERSE_LENGTH = {"1/m": _D(1), "/m": _D(1), "1/um": _D("1e6"), "/um": _D("1e6"), "1/µm": _D("1e6"),
                   "/µm": _D("1e6"), "1/nm": _D("1e9"), "/nm": _D("1e9"), "rad/nm": _D("1e9"), "rad/um": _D("1e6")}
+CONCENTRATION = {"M": _D(1), "mM": _D("1e-3"), "uM": _D("1e-6"), "µM": _D("1e-6"), "μM": _D("1e-6"),
+                 "mol/L": _D(1), "mol/l": _D(1), "mmol/L": _D("1e-3")}
+SALT_RANGE = (1e-4, 3.0)    # M: the Poisson–Boltzmann and Debye–Hückel theory of the effective charge
 RATE = {"Hz": _D(1), "kHz": _D("1e3"), "MHz": _D("1e6"), "1/s": _D(1), "/s": _D(1), "1/ms": _D("1e3"),
         "/ms": _D("1e3"), "1/us": _D("1e6"), "/us": _D("1e6")}
 
@@ -163,6 +167,10 @@ class Units:
     zeta_par: float
     zeta_rot: float          # N s
     base_pairs: float
+    salt_M: float = 0.0      # [physical] salt (0: no screened electrostatics)
+    debye_m: float = 0.0     # its Debye length
+    line_charge_per_m: float = 0.0      # Stigter's effective charge ν_eff (e per metre)
+    effective_diameter_m: float = 0.0   # the effective diameter it gives (Stigter's definition)
 
     @property
     def energy_J(self) -> float:
@@ -180,7 +188,10 @@ class Units:
                 f"{self.energy_J / self.kT_J:.4g} kT = {self.energy_J * 1e21:.4g} pN·nm, "
                 f"Γ = C/A = {self.gamma:.4g}, C = {self.energy_length_Jm / self.kT_J * 1e9:.4g} kT·nm, "
                 f"ζ⊥ = {self.zeta_perp:.4g} N s/m², ζ∥/ζ⊥ = {self.zeta_par / self.zeta_perp:.3g}, "
-                f"ζ_r = {self.zeta_rot:.4g} N s (nondimensional {self.zeta_rot / (self.zeta_perp * self.length_m ** 2):.4g})")
+                f"ζ_r = {self.zeta_rot:.4g} N s (nondimensional {self.zeta_rot / (self.zeta_perp * self.length_m ** 2):.4g})"
+                + (f", salt {self.salt_M * 1e3:.4g} mM: Debye length {self.debye_m * 1e9:.4g} nm, effective "
+                   f"charge {self.line_charge_per_m * 1e-9:.4g} e/nm, effective diameter "
+                   f"{self.effective_diameter_m * 1e9:.4g} nm" if self.salt_M > 0 else ""))
 
 
 def _positive_finite(key: str, v: float, value, what: str) -> float:
@@ -209,6 +220,8 @@ DERIVED = {
     "drag.tangential_ratio": "physical (slender-body drag: ζ∥/ζ⊥ = 1/2; 1 with thermal noise)",
     "drag.rotational": "physical.viscosity and physical.hydrodynamic_radius",
     "contact.radius": "physical.radius",
+    "contact.debye_length": "physical.salt (and physical.temperature)",
+    "contact.dh_strength": "physical.salt (and physical.temperature)",
     "twist.total": "physical.supercoiling",
     "run.t_end": "physical.t_end",
     "run.output_interval": "physical.output_interval",
@@ -226,7 +239,8 @@ def _physical_table(raw: dict) -> dict | None:
     if not phys:                          # an empty [physical] table: a nondimensional scene
         return None
     known = {"contour_length", "bending_persistence", "bending_stiffness", "twist_persistence", "twist_stiffness",
-             "radius", "hydrodynamic_radius", "viscosity", "temperature", "supercoiling", "t_end", "output_interval"}
+             "radius", "hydrodynamic_radius", "viscosity", "temperature", "supercoiling", "t_end", "output_interval",
+             "salt"}
     for k in phys:
         if k not in known:
             close = difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.6)
@@ -272,6 +286,25 @@ def _supercoiling(phys: dict, rod: dict, bp) -> dict:
             raise SceneError(p + "supercoiling", "only applies to a closed rod (a DNA circle)")
         derived["twist.total"] = float(sigma) * bp / BP_PER_TURN
     return derived
+
+
+def _salt(phys: dict, T: float, ell: float, C: float) -> dict:
+    """[physical] salt → contact.debye_length λ/ℓ and contact.dh_strength q = kT·l_B·ν²·ℓ²/C (the pair
+    energy q h² e^{−r/λ}/r in the energy unit C/ℓ), with Stigter's effective charge ν of DNA
+    (`taichirod.electrostatics`); "units": the SI values for `Units`."""
+    if "salt" not in phys:
+        return {}
+    key = "physical.salt"
+    c = _quantity(key, phys["salt"], CONCENTRATION, "a salt concentration")
+    if not SALT_RANGE[0] <= c <= SALT_RANGE[1]:
+        raise SceneError(key, f"expected a monovalent salt concentration between {SALT_RANGE[0] * 1e3:g} mM and "
+                              f"{SALT_RANGE[1]:g} M (the range of the effective-charge theory), got {phys['salt']!r}")
+    lam = es.debye_length(c, T)
+    nu = es.effective_charge(c, T)
+    q = KB * T * es.bjerrum_length(T) * nu ** 2 * ell ** 2 / C
+    return {"contact.debye_length": lam / ell, "contact.dh_strength": q,
+            "units": {"salt_M": c, "debye_m": lam, "line_charge_per_m": nu,
+                      "effective_diameter_m": es.effective_diameter(c, T, nu)}}
 
 
 def _durations(phys: dict, tau: float) -> dict:
@@ -434,8 +467,9 @@ def convert(raw: dict) -> Units | None:
                    given if ell_key == "rod.length" else phys["contour_length"])
     _derived(p + ("twist_persistence" if "twist_persistence" in phys else "twist_stiffness"), "Γ = C/A",
              lambda: C / A, phys.get("twist_persistence", phys.get("twist_stiffness")))
+    salt = _salt(phys, T, ell, C)
     units = Units(length_m=ell, time_s=tau, energy_length_Jm=C, kT_J=kT, gamma=C / A, zeta_perp=zeta_perp,
-                  zeta_par=zeta_par, zeta_rot=zeta_rot, base_pairs=bp)
+                  zeta_par=zeta_par, zeta_rot=zeta_rot, base_pairs=bp, **salt.pop("units", {}))
     derived = {
         "material.gamma": C / A,
         "drag.eta1": 1.0,
@@ -444,6 +478,7 @@ def convert(raw: dict) -> Units | None:
                                     lambda: zeta_rot / (zeta_perp * ell ** 2), phys.get(a_key[len(p):])),
         "contact.radius": _derived(p + "radius", "contact radius a/ℓ", lambda: a_contact / ell, phys["radius"]),
     }
+    derived.update(salt)
     derived.update(_supercoiling(phys, rod, bp))
     derived.update(_durations(phys, tau))
     _quantities(raw, units)               # (first: a key given as a quantity is compared as a number)

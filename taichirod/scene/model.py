@@ -13,6 +13,9 @@ from .schema import AUTO, SCHEMA
 from .toml import toml_value
 
 AUTO_CONTACT_RADIUS_EDGES = 2.5    # contact.radius = "auto": 2.5 edge lengths (the paper uses 2–3)
+AUTO_DH_CUTOFF_DEBYE = 12.0        # contact.dh_cutoff = "auto": r_D = 2a + 12 λ (the tail of two crossing
+#                                    strands' energy beyond it, ∝ e^{−(r_D − λ)/λ}, is below 1e-3 of their
+#                                    energy at the effective diameter from 10 mM to 1 M)
 EXCLUSION_ROUNDING = 1e-9          # an exclusion of exactly k nodes (up to rounding) stays k, not k + 1
 
 
@@ -116,6 +119,15 @@ class Scene:
     def contact_radius(self) -> float:
         r = self.contact.radius
         return AUTO_CONTACT_RADIUS_EDGES * self.h if r == AUTO else float(r)
+
+    @property
+    def dh_cutoff_distance(self) -> float:
+        """The Debye–Hückel law's cutoff r_D (0: no screened electrostatics)."""
+        lam = self.contact.debye_length
+        if not lam > 0.0:
+            return 0.0
+        c = self.contact.dh_cutoff
+        return 2.0 * self.contact_radius + AUTO_DH_CUTOFF_DEBYE * lam if c == AUTO else float(c) * lam
 
     def exclusion_nodes(self, h: float) -> int:
         """Pairs at most this many nodes apart along the rod are skipped, for edge length h."""

@@ -144,6 +144,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       lambda v: v > 1.0, "> 1"),
         "exclusion": Key("float", 1.6, "pairs closer than exclusion·2a in arclength are skipped",
                          lambda v: v >= 0.5, ">= 0.5"),
+        "debye_length": Key("float", 0.0, "screened electrostatics: the Debye length λ of a Debye–Hückel repulsion "
+                            "q h² e^{−r/λ}/r between the same pairs (0: none; [physical] salt sets it)",
+                            _nonneg, ">= 0"),
+        "dh_strength": Key("float", 0.0, "the Debye–Hückel strength q = kT·l_B·ν² (thermal energy × Bjerrum length "
+                           "× effective line charge squared, model units; [physical] salt sets it)", _nonneg, ">= 0"),
+        "dh_cutoff": Key("float_or_auto", AUTO, "the Debye–Hückel cutoff in Debye lengths λ ('auto': 2a + 12λ); "
+                         "the law is switched off smoothly over its last two", lambda v: 3.0 <= v <= 60.0,
+                         "in [3, 60]"),
     },
     "growth": {
         "rate": Key("float", 0.0, "prescribed uniform growth rate r: arclength grows as e^{rt} (0: inextensible)",
@@ -160,6 +168,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ("hydrodynamic_radius", "radius for the drag (default: radius)"),
         ("viscosity", "solvent viscosity: Pa s, mPa s, cP (default 0.89 mPa s, water at 25 °C)"),
         ("temperature", "temperature: K or °C (default 298.15 K)"),
+        ("salt", "monovalent salt concentration (M, mM, uM): screened electrostatics, contact.debye_length and "
+                 "contact.dh_strength from the Debye length and Stigter's effective charge of DNA"),
         ("supercoiling", "closed DNA: supercoiling density σ, ΔLk = σ·bp/10.5 (a number)"),
         ("t_end", "end time with a unit (s, ms, us, ns): sets run.t_end"),
         ("output_interval", "output interval with a unit: sets run.output_interval"),

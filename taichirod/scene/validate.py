@@ -201,6 +201,18 @@ def _resolve(resolved: dict, raw: dict, name: str, source: str, problems: list, 
         if excl >= room - 1:
             bad("rod.nodes", f"expected more nodes for contact.radius = {scene.contact_radius:.3g}: "
                              f"the contact exclusion spans {excl} nodes, got nodes = {scene.rod.nodes}")
+    dh = (scene.contact.debye_length > 0.0, scene.contact.dh_strength > 0.0)
+    if any(dh) and not all(dh):
+        which = "contact.dh_strength" if dh[0] else "contact.debye_length"
+        bad(which, "expected a value > 0: screened electrostatics need both contact.debye_length and "
+                   "contact.dh_strength (or [physical] salt)")
+    elif all(dh) and not scene.contact.enabled:
+        bad("contact.enabled", "expected true: screened electrostatics (contact.debye_length, or [physical] salt) "
+                               "act between the contact pairs")
+    elif all(dh) and not scene.dh_cutoff_distance <= 0.5 * rod["length"]:
+        bad("contact.debye_length", f"expected a Debye–Hückel cutoff (contact.dh_cutoff: "
+                                    f"{scene.dh_cutoff_distance:.4g}) of at most half the rod's length "
+                                    f"{rod['length']:g}, got λ = {scene.contact.debye_length:g}")
     if run["integrator"] == "implicit" and closed and rod["nodes"] < IMPLICIT_MIN_CLOSED_NODES:
         bad("rod.nodes", f"expected at least {IMPLICIT_MIN_CLOSED_NODES} nodes for a closed rod with "
                          f"run.integrator = \"implicit\" (or use \"rk4\"), got {rod['nodes']}")
