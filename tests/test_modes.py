@@ -217,6 +217,57 @@ def test_greenhill_threshold_from_the_spectrum():
     assert abs(rich - 1.0) < 1e-3
 
 
+def tether_moment(tension, length, bend=1.0):
+    """The critical twisting moment of a straight tether clamped at s = 0 and held by a magnetic
+    bead at s = L (its tangent held along the pull, its position free), under a dead load T
+    along the axis.
+
+    Linearised about the straight rod (w = x + iy lateral, z along it): the bead's lateral force is
+    0 and no load acts along the rod, so the shear force is 0 everywhere and the moment balance is
+    A w‴ − iM w″ − T w′ = 0. The tangent u = w′ is held at both ends: u(0) = u(L) = 0, and
+    u = c e^{iκ₁s} + d e^{iκ₂s} with Aκ² − Mκ + T = 0 needs e^{i(κ₁−κ₂)L} = 1, i.e.
+    (κ₁ − κ₂)L = √(M² − 4AT)L/A = 2π:
+
+        M_c = 2√(AT + π²A²/L²) = 2√(AT)·√(1 + π²/(L²T/A)),
+
+    the long-rod limit 2√(AT) (Greenhill 1883; Thompson & Champneys 1996, Proc. R. Soc. A 452, 117) with a finite-length
+    factor that is 1 + 2.0e-3 at L√(T/A) = 50. Lk is held by the bead's turns, but the twist
+    change a writhe makes is of second order in w, so the turned tether buckles at the same
+    moment."""
+    return 2.0 * math.sqrt(bend * tension + (math.pi * bend / length) ** 2)
+
+
+def _tether_threshold(n, length=10.0, tension=25.0):
+    """M where the spectrum's leading growth rate crosses zero: twist.total varied (Tw = ML/2πC,
+    C = 1), the bead holding the rotation it starts with, Γ = 1 (A = 1), overdamped."""
+    sc = rod(n, rod__length=length, material__gamma=1.0, model__dynamics="overdamped", twist__total=1.0,
+             ends__start="clamped", ends__end="bead", ends__end_force=[tension, 0.0, 0.0])
+    mc = tether_moment(tension, length)
+    return M.threshold(sc, {"twist.total": length / (2.0 * math.pi)}, 0.95 * mc, 1.1 * mc, tol=1e-7).value, mc
+
+
+def test_magnetic_tweezers_tether_buckles_at_two_root_AT():
+    # Clamped at s = 0, a bead end at s = L = 10 pulled by T = 25 (L√(T/A) = 50), N = 257: the
+    # leading growth rate crosses zero at the finite-length M_c of `tether_moment` within 1 %
+    # (measured 1.00484 M_c; the error is the grid's, O(h²)) and at the long rod's 2√(AT) within
+    # 1 % (measured 1.00682).
+    m, mc = _tether_threshold(257)
+    print(f"tether N = 257: M* = {m:.6f}, {m / mc:.5f} M_c (finite), {m / (2.0 * math.sqrt(25.0)):.5f}·2√(AT)")
+    assert abs(m / mc - 1.0) < 1e-2
+    assert abs(m / (2.0 * math.sqrt(25.0)) - 1.0) < 1e-2
+
+
+@pytest.mark.slow
+def test_tether_threshold_converges_to_the_finite_length_moment():
+    # N = 129 and 257: the O(h²) extrapolation is the finite-length M_c within 3e-4 (measured
+    # 1.01929 → 1.00484 → 1.00002), resolving its correction over 2√(AT) (2.0e-3 at L√(T/A) = 50).
+    est = {n: _tether_threshold(n)[0] / tether_moment(25.0, 10.0) for n in (129, 257)}
+    rich = (4.0 * est[257] - est[129]) / 3.0
+    print(f"tether: M*/M_c N=129 {est[129]:.5f}, N=257 {est[257]:.5f}, extrapolated {rich:.6f}")
+    assert 3.0 < (est[129] - 1.0) / (est[257] - 1.0) < 5.0
+    assert abs(rich - 1.0) < 3e-4
+
+
 def test_with_values_sets_a_vector_component_and_names_a_bad_one():
     sc = rod(8, ends__start="clamped", ends__end_force=[1.0, 2.0, 3.0])
     assert tuple(M.with_values(sc, {"ends.end_force.1": -5.0}).ends.end_force) == (1.0, -5.0, 3.0)
