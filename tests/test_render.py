@@ -71,7 +71,8 @@ def _mp4_frames(path: Path) -> int:
 
 
 def _rod_region(img: np.ndarray) -> np.ndarray:
-    """The part of a frame left of the colour bar (x < 0.8 W) and below the time label (y > 0.12 H)."""
+    """The part of a frame left of the colour bar and the scale bar (x < 0.8 W) and below the time
+    label (y > 0.12 H)."""
     h, w = img.shape[:2]
     return img[int(0.12 * h):, : int(0.80 * w)]
 
@@ -634,3 +635,61 @@ def test_default_panel_size_is_large_enough():
     from taichirod.render import DEFAULT_PANEL_SIZE
 
     assert DEFAULT_PANEL_SIZE[0] >= 500 and DEFAULT_PANEL_SIZE[1] >= 400
+
+
+def _ring_run(folder: Path, scene_toml: str | None, radius: float = 1.0) -> Path:
+    from taichirod.output import OutputWriter
+
+    w = OutputWriter(folder, "ring", closed=True)
+    if scene_toml is not None:
+        w.write_scene(scene_toml)
+    n = 96
+    s = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    for t in (0.0, 1.0):
+        x = np.c_[radius * np.cos(s), radius * np.sin(s), np.zeros(n)]
+        w.write_frame({"t": t, "x": x, "v": np.zeros((n, 3)), "omega": np.ones(n), "tension": np.zeros(n),
+                       "curvature": np.full(n, 1.0 / radius), "spin": np.zeros(n)})
+    w.close()
+    return folder
+
+
+@pytest.mark.parametrize("physical", [False, True])
+def test_scale_bar_measures_the_rod(tmp_path, physical):
+    # A flat ring of radius 1 (model units) seen from the top: its drawn diameter 2(1 + r), r the
+    # tube radius, against the scale bar's pixels and the length its label names, within 3 %. A
+    # [physical] scene (the DNA minicircle's units, ℓ = 18.18 nm) labels the bar in nm; a
+    # nondimensional one in length units.
+    import taichirod as tr
+    from taichirod.render import scale_bar
+
+    toml = tr.load_scene(ROOT / "scenes" / "dna_minicircle.toml").to_toml() if physical else None
+    run = load_run(_ring_run(tmp_path / "run", toml))
+    frames = list(run.frames())
+    style = run_style(frames, "twist", run.scene, view="top")
+    size = (640, 480)
+    with RodRenderer(style, size) as r:
+        img = r.render(frames[-1])
+        length, px, label = r._bar
+        x0, x1, y0, y1 = r._bar_geometry()
+        ppu = r._pixels_per_unit()
+    assert label == scale_bar(ppu, size[0], style.units)[2]
+    if physical:
+        ell_nm = style.units.length_m * 1e9
+        value, unit = label.split()
+        assert unit == "nm" and float(value) == pytest.approx(length * ell_nm)
+        assert float(value) in (1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+    else:
+        assert label.endswith("length units") or label.endswith("length unit")
+    # the bar: black pixels along its row, as long as it says
+    row = img[y1 - 1, :, :]
+    dark = np.nonzero(np.all(row < 40, axis=1))[0]
+    assert dark.min() == x0 and abs((dark.max() + 1 - x0) - px) <= 1.0
+    assert 0.4 * 0.15 * size[0] <= px <= 0.15 * size[0] + 1      # a round length: 1, 2, 5 × 10^k
+    # the ring's drawn diameter in bar lengths is its diameter in the bar's units (the ring ends
+    # left of the colour bar's title)
+    rod = img[int(0.12 * size[1]):, : int(0.76 * size[0])]
+    xs = np.nonzero(np.any(np.any(rod != 255, axis=2), axis=0))[0]
+    drawn = (np.ptp(xs) + 1) / px * length
+    expect = 2.0 * (1.0 + style.radius)
+    print(f"physical={physical}: bar {label} = {px:.1f} px; ring {drawn:.4f} against {expect:.4f} model units")
+    assert abs(drawn / expect - 1.0) < 0.03

@@ -68,7 +68,7 @@ from .products import (_load_all, _progress, check_panel_times, frame_index, mov
                        panel_interval, panel_time_range, panel_warning, parse_size, parse_times, refuse_existing_file,
                        render_frame, render_movie, render_panel)
 from .style import (CAMERAS, DEFAULT_PANEL_SIZE, DEFAULT_SIZE, MODEL_UNITS, RADIUS_FRACTION, SI_UNITS, VIEWS, Style,
-                    colorbar_title, contact_radius, field_display, frame_bounds, run_style, scene_units, si_prefix,
+                    colorbar_title, contact_radius, field_display, frame_bounds, run_style, scale_bar, scene_units, si_prefix,
                     time_label)
 
 __all__ = ["CAMERAS", "DEFAULT_PANEL_SIZE", "DEFAULT_SIZE", "FIELDS", "Frame", "MODEL_UNITS", "RADIUS_FRACTION",
@@ -76,4 +76,4 @@ __all__ = ["CAMERAS", "DEFAULT_PANEL_SIZE", "DEFAULT_SIZE", "FIELDS", "Frame", "
            "contact_radius", "field_display", "frame_bounds", "frame_index", "load_run", "movie_requirements",
            "nearest_frames", "panel_interval", "panel_time_range", "panel_warning", "parse_size", "parse_times",
            "read_frame", "refuse_existing_file", "render_frame", "render_movie", "render_panel", "rod_tube",
-           "run_style", "scene_units", "si_prefix", "time_label"]
+           "run_style", "scale_bar", "scene_units", "si_prefix", "time_label"]

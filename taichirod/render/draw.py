@@ -11,7 +11,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..results import Frame
-from .style import BACKGROUND, DEFAULT_SIZE, FOREGROUND, VIEW_ANGLE, VIEWS, Style, colorbar_title, frame_bounds, time_label
+from .style import (BACKGROUND, DEFAULT_SIZE, FOREGROUND, VIEW_ANGLE, VIEWS, Style, colorbar_title, frame_bounds,
+                    scale_bar, time_label)
 
 
 def _pyvista():
@@ -141,6 +142,8 @@ class RodRenderer:
         self._colorbar = colorbar
         self.font_size = font_size or max(8, round(min(self.size) / 45))
         self._text = None
+        self._bar_text = None
+        self._bar = (0.0, 0.0, "")
         self._set_camera()
 
     # camera framing the bounding box of all frames (its 8 corners), or with --camera follow the
@@ -199,6 +202,29 @@ class RodRenderer:
                                             nan_color="grey", **kw)
         self._text = self.plotter.add_text("", position=(0.02, 0.91), viewport=True, font_size=self.font_size,
                                            color=FOREGROUND, name="time")
+        self._bar_text = self.plotter.add_text("", position=(self._bar_left(), 0.035), viewport=True,
+                                               font_size=self.font_size, color=FOREGROUND, name="scale")
+
+    def _bar_left(self) -> float:
+        """The scale bar's left end, a fraction of the width: under the colour bar (bottom right), or
+        bottom left without one."""
+        return 0.81 if self._colorbar else 0.04
+
+    def _pixels_per_unit(self) -> float:
+        """Pixels per model length unit at the camera's focal plane (the perspective camera's
+        visible height there is 2·d·tan(view angle/2))."""
+        cam = self.plotter.camera
+        d = float(np.linalg.norm(np.subtract(cam.position, cam.focal_point)))
+        return self.size[1] / (2.0 * d * math.tan(math.radians(cam.view_angle / 2.0)))
+
+    def _bar_geometry(self):
+        """(x0, x1, y0, y1) pixel columns and rows of the scale bar (image rows down), just under its
+        label."""
+        w, h = self.size
+        thick = max(2, round(h / 150))
+        x0 = round(self._bar_left() * w)
+        y1 = h - round(0.015 * h)
+        return x0, x0 + max(1, round(self._bar[1])), y1 - thick, y1
 
     def render(self, frame: Frame, label: str | None = None) -> np.ndarray:
         """RGB image (H, W, 3) uint8 of one frame."""
@@ -210,9 +236,20 @@ class RodRenderer:
                                                                         self.style.time_unit))
         # pyvista may reset the camera on the first render; keep ours
         self._set_camera(frame_bounds(frame, self.style.radius) if self.style.camera == "follow" else None)
+        # a scale bar at the focal plane (the rod's centre of the run's bounds): a round length in
+        # physical units (or model units), its label just above it
+        self._bar = scale_bar(self._pixels_per_unit(), self.size[0], self.style.units)
+        self._bar_text.SetInput(self._bar[2])
+        # its font small enough for the label to fit between the bar's left end and the edge
+        room = (0.99 - self._bar_left()) * self.size[0]
+        fs = max(6, min(self.font_size, int(room / (0.62 * max(1, len(self._bar[2]))))))
+        self._bar_text.GetTextProperty().SetFontSize(fs)
         self.plotter.render()
-        img = self.plotter.screenshot(None, return_img=True, transparent_background=False)
-        return np.ascontiguousarray(np.asarray(img)[..., :3], dtype=np.uint8)
+        img = np.array(self.plotter.screenshot(None, return_img=True, transparent_background=False))[..., :3]
+        if self._bar[1] >= 1.0:
+            x0, x1, y0, y1 = self._bar_geometry()
+            img[y0:y1, x0:min(x1, img.shape[1] - 1)] = 0 if FOREGROUND == "black" else 255
+        return np.ascontiguousarray(img, dtype=np.uint8)
 
     def colorbar_strip(self, width: int, height: int) -> np.ndarray:
         """A horizontal colour bar alone (for panels), same colours and range."""
@@ -250,7 +287,7 @@ class RodRenderer:
         if self.plotter is not None:
             self.plotter.close()
             self.plotter.deep_clean()
-        self.plotter = self._actor = self._text = self.mesh = None
+        self.plotter = self._actor = self._text = self._bar_text = self.mesh = None
 
     def __enter__(self):
         return self

@@ -113,6 +113,30 @@ def si_prefix(x: float) -> tuple[float, str]:
     return SI_PREFIXES[-1]
 
 
+SCALE_BAR_FRACTION = 0.15    # the scale bar's longest length, a fraction of the image width
+
+
+def scale_bar(pixels_per_unit: float, width_px: int, units=None) -> tuple[float, float, str]:
+    """(length in model units, length in pixels, label) of a scale bar of at most SCALE_BAR_FRACTION of
+    the image width (and at least 0.4 of it): a round length (1, 2 or 5 × 10^k) in metres with an SI prefix for a [physical] scene
+    (`units`: "50 nm"), in the model's length unit otherwise ("0.5 length units"). `pixels_per_unit`:
+    pixels per model length unit at the focal plane."""
+    if not (math.isfinite(pixels_per_unit) and pixels_per_unit > 0):
+        return 0.0, 0.0, ""
+    target = SCALE_BAR_FRACTION * width_px / pixels_per_unit          # model units
+    metres = units.length_m if units is not None else 1.0
+    x = target * metres
+    k = math.floor(math.log10(x))
+    nice = max(m * 10.0 ** k for m in (1.0, 2.0, 5.0, 10.0) if m * 10.0 ** k <= x * (1 + 1e-12))
+    length = nice / metres
+    if units is None:
+        label = f"{nice:g} length unit" + ("" if nice == 1 else "s")
+    else:
+        f, p = si_prefix(nice)
+        label = f"{nice / f:g} {p}m"
+    return length, length * pixels_per_unit, label
+
+
 def field_display(field_name: str, units, peak: float = 1.0) -> tuple[float, str]:
     """(scale, colour-bar title) of a field: the name and its unit; a [physical] scene's values in SI
     (twist density in rad/m, tension in N, curvature in 1/m, speed in m/s), the prefix chosen so that
