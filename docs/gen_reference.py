@@ -218,7 +218,7 @@ def scene_reference() -> str:
         "- `[ends]` only on open rods, with `growth.rate = 0`; an end force only on a free end; an end moment "
         "only on an end free to turn; `*_turns` need `*_turn_time`, and not together with `*_turn_rate`; a "
         "straight rod held at both ends needs `rod.perturbation > 0`; enough nodes beyond the held ones;",
-        "- `thermal.kT > 0` needs `run.integrator = \"implicit\"`, a fixed `run.dt`, no growth, no clamped end, "
+        "- `thermal.kT > 0` needs `run.integrator = \"implicit\"`, a fixed `run.dt`, no growth, "
         "and (overdamped) `drag.tangential_ratio = 1`; `thermal.match_persistence` needs `thermal.kT > 0`;",
         "- `model.dynamics = \"overdamped\"` needs `run.integrator = \"implicit\"`;",
         "- with contact, enough nodes that the exclusion window fits on the rod;",

@@ -276,7 +276,7 @@ class Simulation:
 
     @property
     def failed(self) -> bool:
-        """The adaptive step fell below its minimum (the run cannot go on)."""
+        """The adaptive step fell below its minimum, or a fixed step blew up (the run cannot go on)."""
         if not self.implicit:
             return False
         if self._clock is not None:
@@ -292,6 +292,9 @@ class Simulation:
         bad = np.flatnonzero(p[:, layout.P_FAIL] > 0)
         which = "" if self.B == 1 else f"rod(s) {', '.join(str(int(b)) for b in bad[:8])}: "
         b = int(bad[0])
+        if p[b, layout.P_RTOL] <= 0.0:
+            return (f"{which}the fixed step {p[b, layout.P_DT]:.3g} blew up at t = {p[b, layout.P_T]:.6g}: the edge "
+                    f"lengths were not held after the projection (the state became unstable); use a smaller run.dt")
         return (f"{which}the adaptive step fell below its floor {p[b, layout.P_DT_MIN]:.3g} at t = {p[b, layout.P_T]:.6g} "
                 f"after {int(p[b, layout.P_NREJ])} rejected attempts (the state blew up, or a force is too stiff "
                 f"for the step control: check the scene's contact, loads and run.rtol)")

@@ -96,6 +96,9 @@ def draw_noise(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1,
                 sm = ti.sqrt(2.0 * kt / (par[b, layout.P_ZROT] * h * dt))
             else:
                 sm = ti.sqrt(2.0 * par[b, layout.P_ETA2] * kt / (h * dt))
+        if ti.static(feats & layout.F_ENDS):          # an end edge whose rotation is held spins with its end
+            if (i == 0 and par[b, layout.P_TWC0] > 0.0) or (i == ne - 1 and par[b, layout.P_TWC1] > 0.0):
+                sm = 0.0
         ws[b, i, layout.S_NZ] = sm * z[3]
 
 
@@ -184,6 +187,8 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
     for j in range(ne):
         jp = wrap(j + 1, n, closed)
         a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
+        if a == 0.0:        # an edge with both nodes held (a clamp): no constraint to sample, decoupled
+            a = 1.0
         d = a
         if j > 0:
             bm = _gram_coupling(wv, par, b, j, n, closed, feats)
@@ -193,6 +198,8 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
         j = ne - 1 - k
         jp = wrap(j + 1, n, closed)
         a = inv_mass_held(par, b, j, n, closed, feats) + inv_mass_held(par, b, jp, n, closed, feats)
+        if a == 0.0:
+            a = 1.0
         e = a
         if j < ne - 1:
             bj = _gram_coupling(wv, par, b, j + 1, n, closed, feats)

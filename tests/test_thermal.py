@@ -12,7 +12,7 @@ import pytest
 
 import taichirod as tr
 from taichirod import stats
-from taichirod.errors import SceneError, UserError
+from taichirod.errors import BlowUpError, SceneError, UserError
 
 
 def _scene(nodes=32, length=10.0, kT=0.01, dt=1e-3, model="inertial", eta=2.0, topology="open", **sections):
@@ -254,6 +254,62 @@ def test_fixman_force_is_minus_the_gradient_of_half_kT_ln_det_G(topology):
     assert np.abs(force - num).max() < 1e-6 * np.abs(num).max() + 1e-9, np.abs(force - num).max()
 
 
+def test_a_clamped_rod_in_a_heat_bath_samples_the_stiff_chain():
+    """A cantilever in a heat bath (clamped at s = 0, free at s = L = 1, N = 10, Γ = 1, kT = 0.05:
+    Lp = 20 L; inertial, η = 2 so that every bending mode is underdamped and thermalises at the
+    rate η; dt = 1.5e-4, dt·ω_max ≈ 0.05; 6 rods × t = 9 after t = 1):
+    - the clamp holds: its two nodes never move (exactly);
+    - the joints: 1 − ⟨cos φ⟩ over the free vertices against the exact discrete stiff chain
+      (each joint independent, `stats.discrete_joint_cos`), within 4 SE + 1 % (measured 0.987);
+    - equipartition: ⟨kinetic⟩ = 2(N − 2)·kT/2 (the N − 2 free nodes, each on the sphere of its
+      edge), within 4 SE + 0.5 % (measured 0.998);
+    - the tip's transverse variance against the discrete chain's (kT h³/A)·Σ_{k=1}^{N−2} k² (small
+      angles; the continuum kT L³/3A), within 35 %: the slowest mode decorrelates in about one
+      time unit, so 54 rod-time units resolve it only to about 15 % (measured 0.89, 0.73)."""
+    n, kT = 10, 0.05
+    sc = _scene(nodes=n, length=1.0, kT=kT, dt=1.5e-4, eta=2.0, material={"gamma": 1.0},
+                rod={"shape": "line"}, ends={"start": "clamped"})
+    h = sc.h
+    ens = tr.Ensemble([sc] * 6)
+    x0 = ens.snapshots()[0]["x"][:2].copy()
+    snaps = _sample(ens, 1.0, 10.0, 0.05)
+    assert all(np.array_equal(s["x"][:2], x0) for s in snaps)
+    m, se = stats.block_mean(_joint_cos(snaps))
+    exact = 1.0 - stats.discrete_joint_cos(1.0 / kT, h)
+    print(f"clamped: 1 − <cos φ> = {1 - m:.5g} ± {se:.2g} against {exact:.5g} ({(1 - m) / exact:.4f})")
+    assert abs((1.0 - m) - exact) < 4 * se + 0.01 * exact
+    mu = np.full(n, h)
+    mu[0] = mu[-1] = 0.5 * h
+    ke = np.array([0.5 * np.sum(mu * np.sum(s["v"] ** 2, 1)) for s in snaps])
+    m, se = stats.block_mean(ke)
+    want = 2 * (n - 2) * kT / 2
+    print(f"clamped: <kinetic> = {m:.5g} ± {se:.2g} against {want:.5g} ({m / want:.4f})")
+    assert abs(m - want) < 4 * se + 0.005 * want
+    tips = np.array([s["x"][-1, 1:] for s in snaps])
+    expect = kT * h ** 3 * np.sum(np.arange(1, n - 1) ** 2.0)
+    for c in range(2):
+        ratio = np.mean(tips[:, c] ** 2) / expect
+        print(f"clamped: tip variance {c}: {ratio:.3f} of the discrete chain's")
+        assert abs(ratio - 1.0) < 0.35
+
+
+def test_a_fixed_step_that_blows_up_raises_and_names_the_step():
+    """A thermal (fixed-step) run whose step is too large for the rod (overdamped, h = 1/15,
+    dt = 1e-3) used to go on with edges off by O(1) and NaN; now the step whose projected edges
+    miss h by more than 1e-6 stops the run: `advance_to` raises BlowUpError naming run.dt, and
+    `failed` is set."""
+    sc = _scene(nodes=16, length=1.0, kT=0.05, dt=1e-3, model="overdamped", eta=1.0, material={"gamma": 1.0},
+                rod={"shape": "line"})
+    sim = tr.Simulation(sc)
+    with pytest.raises(BlowUpError, match="run.dt"):
+        sim.advance_to(2.0)
+    assert sim.failed
+    x = sim.snapshot()["x"]
+    assert np.all(np.isfinite(x))
+    e = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    assert np.max(np.abs(e - sc.h)) < 1e-6 * sc.h          # the state kept is the last one that passed
+
+
 def test_thermal_input_errors():
     with pytest.raises(SceneError, match="run.dt"):
         _scene(run={"dt": "auto"})
@@ -263,8 +319,6 @@ def test_thermal_input_errors():
         _scene(thermal={"scheme": "rk4"})
     with pytest.raises(SceneError, match="thermal.kT"):
         _scene(run={"integrator": "rk4", "dt": 1e-4})
-    with pytest.raises(SceneError, match="ends.start"):
-        _scene(ends={"start": "clamped"})
     with pytest.raises(SceneError, match="drag.tangential_ratio"):
         _scene(model="overdamped", drag={"tangential_ratio": 0.5})
     with pytest.raises(SceneError, match="thermal.kT"):

@@ -34,6 +34,8 @@ TINY = 1e-300               # keeps a division by a vanishing rate (or an equali
 STEP_SLACK = 1e-9           # a step on a rung, or a remainder of one step, up to round-off counts as one
 ERR_NEGLIGIBLE = 1e-30      # an error estimate below this grows the step at the most (GROW_MAX)
 ERR_HUGE = 1e30             # above this (or NaN) the step shrinks at the most (SHRINK_MIN)
+FIXED_EDGE_TOL = 1e-6       # a fixed step (thermal, or a set run.dt) whose projected edges miss h by more than
+#                             this (relative; the projection holds them to ~1e-15) has blown up: the run stops
 
 
 @ti.func
@@ -167,12 +169,29 @@ def error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), wv
     scale = L for positions and max|ω| + 2π/L for twist. For a mode changing at
     rate λ the ratio is about λ·dt/5, whatever its amplitude, so rtol bounds
     how far the fastest active motion may move within one step.
-    Thermal runs have fixed steps: no estimate (err = 0)."""
+    Thermal runs have fixed steps: no estimate (err = 0), but a step whose projected edges miss
+    h (`_blown_up`) has err = 2: the run stops there instead of going on with a broken state."""
     if ti.static(feats & layout.F_THERMAL):
         for b in range(b0, b1):
-            par[b, layout.P_ERR] = 0.0
+            par[b, layout.P_ERR] = _blown_up(wv, par, b, n, closed)
     else:
         _error_estimate(x, omega, ws, wv, par, b0, b1, n, closed, feats)
+
+
+@ti.func
+def _blown_up(wv: ti.template(), par: ti.template(), b, n, closed: ti.template()):
+    """2.0 when an edge of the attempt's projected state V_XS misses h (now P_H) by more than
+    FIXED_EDGE_TOL relative, or is not finite; else 0.0 (a fixed step's only check)."""
+    ne = n if ti.static(closed) else n - 1
+    h = par[b, layout.P_H]
+    worst = 0.0
+    for j in range(ne):
+        d = (wv[b, wrap(j + 1, n, closed), layout.V_XS] - wv[b, j, layout.V_XS]).norm()
+        worst = ti.max(worst, ti.abs(d - h))
+    out = 0.0
+    if not (worst <= FIXED_EDGE_TOL * h):     # (NaN too)
+        out = 2.0
+    return out
 
 
 @ti.func
@@ -248,6 +267,8 @@ def _error_estimate(x: ti.template(), omega: ti.template(), ws: ti.template(), w
             err = ti.max(ti.sqrt(sx) / (rtol * ti.sqrt(dx) + ax), ti.sqrt(sw) / (rtol * ti.sqrt(dw) + aw))
             if par[b, layout.P_ECHECK] > 0.0:
                 par[b, layout.P_E1] = stage_energy(wv, ws, par, b, n, closed, feats)
+        else:
+            err = _blown_up(wv, par, b, n, closed)
         par[b, layout.P_ERR] = err
 
 
@@ -273,8 +294,8 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                 ok = False
                 par[b, layout.P_DT_CEIL] = CEIL_DROP * dt
                 par[b, layout.P_STREAK] = 0.0
-            if not adaptive:
-                ok = True
+            if not adaptive:                     # a fixed step: only a blown-up state is refused
+                ok = err <= 1.0
             par[b, layout.P_ACCEPT] = 1.0 if ok else 0.0
             fac = SHRINK_MIN                     # a NaN or huge error: shrink hard
             if err <= ERR_NEGLIGIBLE:
@@ -309,8 +330,9 @@ def finish_attempt(x: ti.template(), v: ti.template(), omega: ti.template(), spi
                 par[b, layout.P_DT] = dt * ti.min(ti.max(fac, SHRINK_MIN), 0.5)
                 if rise:
                     par[b, layout.P_DT] = ti.min(par[b, layout.P_DT], CEIL_DROP * dt)
-                if par[b, layout.P_DT] < par[b, layout.P_DT_MIN]:
+                if par[b, layout.P_DT] < par[b, layout.P_DT_MIN] or not adaptive:
                     par[b, layout.P_FAIL] = 1.0
+                    par[b, layout.P_DT] = dt             # (a fixed step keeps its value for the message)
         else:
             par[b, layout.P_ACCEPT] = 0.0
             par[b, layout.P_H] = par[b, layout.P_H0]

@@ -276,7 +276,7 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
 
 def _check_thermal(scene: Scene, bad) -> None:
     """The rules of [thermal]: the implicit integrator's thermal scheme with a
-    fixed step; no growth; no clamped ends; isotropic drag for the overdamped
+    fixed step; no growth; isotropic drag for the overdamped
     model (its anisotropic mobility depends on the tangent and would need a
     divergence drift that is not implemented)."""
     if scene.thermal.kT == 0.0:
@@ -292,10 +292,6 @@ def _check_thermal(scene: Scene, bad) -> None:
                       "reject noise and bias the sampling; e.g. run.dt = 0.001")
     if scene.growth.rate != 0.0:
         bad("thermal.kT", "expected growth.rate = 0 for a thermal run")
-    for w in ("start", "end"):
-        if getattr(scene.ends, w) == "clamped":
-            bad(f"ends.{w}", "expected 'free' or 'pinned' for a thermal run (clamped ends are not yet supported "
-                             "with noise)")
     if scene.overdamped and scene.drag.tangential_ratio != 1.0:
         bad("drag.tangential_ratio", "expected 1 for an overdamped thermal run (the tangent-dependent mobility "
                                      "needs a divergence drift that is not implemented; the inertial model "
