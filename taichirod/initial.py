@@ -67,8 +67,37 @@ def initial_centreline(scene: Scene) -> np.ndarray:
         th = (s - 0.5 * rod.length) / rho
         x[:, 0] = rho * np.sin(th)
         x[:, 1] = rho * (1.0 - np.cos(th))
+    if rod.shape == "circle" and rod.perturbation != 0.0 and rod.perturbation_shape != "none":
+        return _equal_arclength_ring(scene, radius)
     x[:, 2] += _perturbation(scene, s)
     return x
+
+
+ARCLENGTH_OVERSAMPLING = 16     # points per node of the dense polyline a perturbed ring is resampled on
+
+
+def _equal_arclength_ring(scene: Scene, radius: float) -> np.ndarray:
+    """A perturbed ring's nodes at equal arclength along the smooth curve (the circle of radius
+    `radius` lifted by the perturbation δ(s)): the curve is sampled densely (ARCLENGTH_OVERSAMPLING
+    points per node), its arclength accumulated, and the nodes placed at equal fractions of it by
+    linear interpolation in the curve parameter. Placed at the circle's own angles, the nodes'
+    edges would be stretched unevenly by ½(δ')², and the projection that evens them out moves every
+    node along the curve through the tension matrix, whose round-off at N = 16384 left grid-scale
+    curvature noise of a third of the ring's curvature; here the edges are already equal to the
+    resampling's accuracy, and the projection's correction (and its round-off) is small."""
+    rod = scene.rod
+    n = rod.nodes
+    m = ARCLENGTH_OVERSAMPLING * n
+    u = rod.length * np.arange(m + 1) / m            # the curve parameter: the circle's arclength
+
+    def curve(uu):
+        th = 2.0 * math.pi * uu / rod.length
+        return np.stack([radius * np.cos(th), radius * np.sin(th), _perturbation(scene, uu + scene.s0)], axis=1)
+
+    dense = curve(u)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    target = arc[-1] * np.arange(n) / n
+    return curve(np.interp(target, arc, u))
 
 
 def initial_twist(scene: Scene) -> np.ndarray:
