@@ -161,6 +161,16 @@ def test_overdamped_laws_with_contact():
     assert drift < 1e-6 and edges < 1e-12 and worst_rise < 1e-8
 
 
+def _mode2_amplitude(x):
+    """The out-of-plane mode-2 amplitude of a ring: the |Fourier coefficient 2| along the nodes of
+    its displacement normal to the best-fit plane (the smallest singular value of the centred
+    positions, the proxy used before, also sums every other out-of-plane mode: at the 1e-9 level
+    they blur a 1e-7 mode's decay rate)."""
+    xc = x - x.mean(0)
+    normal = np.linalg.svd(xc, full_matrices=False)[2][-1]
+    return abs(np.fft.rfft(xc @ normal)[2])
+
+
 def _od_threshold(n, tws, t_end=30.0, t_fit=10.0):
     base = tr.scene_from_dict({"model": {"dynamics": "overdamped"},
                                "rod": {"nodes": n, "perturbation": 1e-6, "perturbation_shape": "mode",
@@ -171,7 +181,7 @@ def _od_threshold(n, tws, t_end=30.0, t_fit=10.0):
     for k in range(int(t_end) + 1):
         ens.advance_to(float(k))
         ts.append(ens.t)
-        amps.append([np.linalg.svd(s["x"] - s["x"].mean(0), compute_uv=False)[-1] for s in ens.snapshots()])
+        amps.append([_mode2_amplitude(s["x"]) for s in ens.snapshots()])
     ts, amps = np.array(ts), np.array(amps)
     sel = ts >= t_fit
     rates = np.array([np.polyfit(ts[sel], np.log(amps[sel, j]), 1)[0] for j in range(len(tws))])
