@@ -56,6 +56,10 @@ def rod_parameters(scene: Scene) -> np.ndarray:
             p[layout.P_WEND0 + k] = scene.material.omega0 + getattr(scene.ends, f"{w}_moment")    # C = 1
             p[layout.P_DRATE0 + k], p[layout.P_DSTOP0 + k] = drive(scene, w) if spun else (0.0, math.inf)
             p[layout.P_EF0 + 3 * k:layout.P_EF0 + 3 * k + 3] = getattr(scene.ends, f"{w}_force")
+            if k == 1 and scene.ends.end_bead_radius > 0.0:      # the bead's sphere; the obstacles' gap law
+                p[layout.P_BEADR] = scene.ends.end_bead_radius
+            if k == 0 and scene.ends.surface:
+                p[layout.P_SURF] = 1.0
             if getattr(scene.ends, w) == "bead":          # the aligning potential K(1 − â·t), K in A/h
                 ax = np.asarray(getattr(scene.ends, f"{w}_axis"), dtype=float)
                 p[layout.P_KAL0 + k] = getattr(scene.ends, f"{w}_alignment") * scene.bending_stiffness / scene.h
@@ -65,6 +69,9 @@ def rod_parameters(scene: Scene) -> np.ndarray:
                 stop = getattr(scene.ends, f"{w}_travel_time")
                 p[layout.P_TRV0 + 3 * k:layout.P_TRV0 + 3 * k + 3] = np.asarray(travel) / stop
                 p[layout.P_TRSTOP0 + k] = stop
+    if p[layout.P_BEADR] > 0.0 or p[layout.P_SURF] > 0.0:
+        p[layout.P_WALLA] = a
+        p[layout.P_WALLK] = scene.contact.strength / (scene.material.gamma * a ** 3) * scene.h ** 2
     p[layout.P_KT] = scene.thermal.kT
     p[layout.P_SEED] = scene.thermal.seed
     p[layout.P_FIXMAN] = float(scene.thermal.fixman)

@@ -200,4 +200,10 @@ P_R10C = 105    # the r⁻¹⁰ law's cutoff (P_CCUT, the hash's cell, is the la
 P_DHQ = 106     # Debye–Hückel strength q = kT·l_B·ν² (0: none): pair energy q h² e^{−r/λ}/r
 P_DHL = 107     # the Debye length λ
 P_DHC = 108     # the Debye–Hückel cutoff
-NP = 109
+# a magnetic-tweezers tether's obstacles ([ends] end_bead_radius, surface): a sphere on the bead end and a
+# plane through the start clamp, each repelling the rod's nodes (and the plane the sphere) with the gap law
+P_BEADR = 109   # the bead's radius R (0: no sphere); its centre is the end node + R·â (â: P_AX1)
+P_SURF = 110    # 1: the surface, the plane through the start clamp point normal to the clamp's tangent
+P_WALLK = 111   # the gap law's strength k (energy)
+P_WALLA = 112   # its range a (the contact radius)
+NP = 113

@@ -351,6 +351,7 @@ QUANTITY_KEYS = {
     **{f"ends.{w}_force": ("force", 3) for w in ("start", "end")},
     **{f"ends.{w}_moment": ("torque", 0) for w in ("start", "end")},
     **{f"ends.{w}_travel": ("length", 3) for w in ("start", "end")},
+    "ends.end_bead_radius": ("length", 0),
     "load.body_force": ("force per length", 3),
     "material.kappa0": ("inverse length", 2),
     "material.omega0": ("inverse length", 0),

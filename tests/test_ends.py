@@ -388,3 +388,62 @@ def test_bead_input_errors():
     for ends, key in cases:
         with pytest.raises(SceneError, match=key.replace(".", r"\.")):
             tr.scene_from_dict({**base, "ends": ends})
+
+
+def _tweezers(turn_rate=0.1, t_end=120.0, obstacles=True):
+    ends = {"start": "clamped", "end": "bead", "end_force": [1.0, 0.0, 0.0], "end_turn_rate": turn_rate}
+    if obstacles:
+        ends.update(end_bead_radius=3.0, surface=True)
+    return tr.scene_from_dict({
+        "rod": {"topology": "open", "nodes": 121, "length": 30.0, "shape": "line", "perturbation": 1e-3},
+        "material": {"gamma": 1.0}, "drag": {"eta1": 2.0, "eta2": 0.2}, "ends": ends,
+        "contact": {"enabled": True, "radius": 0.15},
+        "run": {"t_end": t_end, "output_interval": 10.0}})
+
+
+def test_a_tweezers_tether_buckles_into_a_plectoneme_above_its_surface():
+    """A magnetic-tweezers tether: clamped at s = 0 on a surface (the plane through the clamp
+    normal to its tangent), a bead end pulled by T = 1 along the axis and turned at 0.1 turns per
+    time unit, carrying a sphere of radius R = 3 (L = 30, Γ = 1 so A = C = 1, contact radius 0.15,
+    η1 = 2, η2 = 0.2 so that the twist spreads along the tether within a few time units).
+    - before buckling (8 turns, below the finite-length n_c = M_c L/2πC = 9.60 of
+      `tests/test_modes.py::tether_moment`) the tether stays straight: extension along the force
+      > 0.998 L, |Wr| < 0.05;
+    - after it (10–12 turns) it has writhed into an interwound loop: the extension falls with each
+      turn (measured 26.3, 24.2, 22.5 at 10, 11, 12 turns), the strands in contact (closest pair
+      < 3 contact radii);
+    - no node ever enters the bead's sphere or crosses the surface (gaps ≥ 0 at every output);
+    - Lk = Tw + Wr (Fuller's writhe about the clamp tangent) equals the turns made modulo 2, to
+      1e-3: Fuller's formula jumps by ±2 when the tangent of a loop passes through −x̂ (a closed
+      writhe would be needed to count them)."""
+    sc = _tweezers()
+    sim = tr.Simulation(sc)
+    lk0 = sim.diagnostics()["Lk"]
+    ext = {}
+    for t in np.arange(10.0, 121.0, 10.0):
+        sim.advance_to(float(t))
+        d = sim.diagnostics()
+        turns = 0.1 * t
+        off = d["Lk"] - lk0 - turns
+        assert abs(off - 2.0 * round(off / 2.0)) < 1e-3, (t, off)
+        x = sim.snapshot()["x"]
+        p = 0.5 * (x[0] + x[1])
+        nrm = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
+        assert np.all((x[2:] - p) @ nrm > 0.0)
+        c = x[-1] + 3.0 * np.array([1.0, 0.0, 0.0])
+        assert np.all(np.linalg.norm(x[:-1] - c, axis=1) > 3.0)
+        ext[round(turns)] = d["extension_force"]
+        if turns <= 8.0:
+            assert d["extension_force"] > 0.998 * 30.0 and abs(d["Wr"]) < 0.05
+        if turns >= 10.0:
+            assert d["min_distance"] < 3 * 0.15
+    print("extension against turns:", {k: round(v, 3) for k, v in ext.items()})
+    assert ext[10] < 0.95 * 30.0 and ext[12] < ext[11] < ext[10]
+
+
+def test_tweezers_obstacle_input_errors():
+    base = {"rod": {"topology": "open", "shape": "arc", "arc_angle": 0.5}, "run": {"t_end": 1.0, "output_interval": 1.0}}
+    for ends, key in (({"end": "free", "end_bead_radius": 1.0}, "ends.end_bead_radius"),
+                      ({"start": "pinned", "surface": True}, "ends.surface")):
+        with pytest.raises(SceneError, match=key.replace(".", r"\.")):
+            tr.scene_from_dict({**base, "ends": ends})

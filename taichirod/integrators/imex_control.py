@@ -12,7 +12,7 @@ from ..elastic import curvature_binormal
 from ..grid import node_mass, valid_vertex, wrap
 from ..tridiagonal import constraint_force, free_factor, solve_lean
 from .imex_terms import DELTA, GAMMA, dminus_spin, linear_bending, twist_diffusion
-from .stage import set_clamp_spin, set_clamp_velocity
+from .stage import obstacle_energy, set_clamp_spin, set_clamp_velocity
 
 GROW_MAX, SHRINK_MIN = 2.0, 0.2   # the next step: at most ×2, at least ×0.2 the last
 SAFETY = 0.9                 # safety factor on the step the error estimate asks for
@@ -81,6 +81,7 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
                 a = ti.Vector([par[b, layout.P_AX0 + 3 * k], par[b, layout.P_AX0 + 3 * k + 1],
                                par[b, layout.P_AX0 + 3 * k + 2]])
                 e += par[b, layout.P_KAL0 + k] * (1.0 - a.dot(e_j) / e_j.norm())
+        e += obstacle_energy(wv, par, b, n)          # a bead sphere and a surface
     return e
 
 

@@ -71,7 +71,106 @@ def end_force(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n)
     if i >= n - 2 and par[b, layout.P_KAL1] > 0.0:
         g = bead_alignment(wv, ws, par, b, n - 2, 1)
         f += g if i == n - 1 else -g
+    if par[b, layout.P_BEADR] > 0.0 or par[b, layout.P_SURF] > 0.0:
+        f += obstacle_force(wv, par, b, i, n)
     return f
+
+
+GAP_CUTOFF = 1.5        # the obstacles' gap law acts for gaps below 1.5 a
+GAP_FLOOR = 0.2         # … and is evaluated at a gap of at least 0.2 a (a node through an obstacle: the step
+#                         controller's energy check rejects the attempt)
+
+
+@ti.func
+def gap_law(d, a, k):
+    """(−dU/dd, U) of the obstacles' r⁻¹⁰ gap law at gap d: U = k[φ(u) − φ(u_c) − (u − u_c)φ'(u_c)],
+    φ = u⁻¹⁰/10, u = d/a, force-shifted at u_c = GAP_CUTOFF (0 beyond)."""
+    fm = 0.0
+    en = 0.0
+    u = ti.max(d / a, GAP_FLOOR)
+    if u < GAP_CUTOFF:
+        uc = GAP_CUTOFF
+        fm = k / a * (1.0 / u ** 11 - 1.0 / uc ** 11)
+        en = k * (1.0 / (10.0 * u ** 10) - 1.0 / (10.0 * uc ** 10) + (u - uc) / uc ** 11)
+    return fm, en
+
+
+@ti.func
+def _bead_frame(wv: ti.template(), par: ti.template(), b, n):
+    """(the bead sphere's centre, the surface's point, its unit normal): the centre is the end node
+    + R·â; the surface passes through the start clamp point (its first edge's midpoint) normal to
+    that edge."""
+    ax = ti.Vector([par[b, layout.P_AX1], par[b, layout.P_AX1 + 1], par[b, layout.P_AX1 + 2]])
+    c = wv[b, n - 1, layout.V_XS] + par[b, layout.P_BEADR] * ax
+    p = 0.5 * (wv[b, 0, layout.V_XS] + wv[b, 1, layout.V_XS])
+    nrm = (wv[b, 1, layout.V_XS] - wv[b, 0, layout.V_XS]).normalized()
+    return c, p, nrm
+
+
+@ti.func
+def _obstacle_skip(par: ti.template(), b):
+    """Nodes within 2a of arclength from an obstacle's own end are not repelled by it."""
+    return ti.cast(ti.ceil(2.0 * par[b, layout.P_WALLA] / par[b, layout.P_H]), ti.i32) + 1
+
+
+@ti.func
+def _node_obstacles(wv: ti.template(), par: ti.template(), b, j, n, c, p, nrm):
+    """(force, energy) on node j from the bead sphere and the surface."""
+    a = par[b, layout.P_WALLA]
+    k = par[b, layout.P_WALLK]
+    skip = _obstacle_skip(par, b)
+    f = ti.Vector([0.0, 0.0, 0.0])
+    en = 0.0
+    x = wv[b, j, layout.V_XS]
+    if par[b, layout.P_BEADR] > 0.0 and j < n - 1 - skip:
+        r = x - c
+        dist = r.norm()
+        fm, e1 = gap_law(dist - par[b, layout.P_BEADR], a, k)
+        f += (fm / ti.max(dist, 1e-300)) * r
+        en += e1
+    if par[b, layout.P_SURF] > 0.0 and j > skip:
+        fm, e1 = gap_law((x - p).dot(nrm), a, k)
+        f += fm * nrm
+        en += e1
+    return f, en
+
+
+@ti.func
+def obstacle_force(wv: ti.template(), par: ti.template(), b, i, n):
+    """[ends] The tweezers' obstacles on node i: the bead sphere and the surface repel the rod's
+    nodes (`_node_obstacles`); the end node carries the sphere's reaction (minus the sum of its
+    forces on the nodes, the sphere moving with it) and the surface's push on the sphere."""
+    c, p, nrm = _bead_frame(wv, par, b, n)
+    f, _e = _node_obstacles(wv, par, b, i, n, c, p, nrm)
+    if i == n - 1 and par[b, layout.P_BEADR] > 0.0:
+        a = par[b, layout.P_WALLA]
+        k = par[b, layout.P_WALLK]
+        skip = _obstacle_skip(par, b)
+        for j in range(n - 1 - skip):
+            r = wv[b, j, layout.V_XS] - c
+            dist = r.norm()
+            fm, _e1 = gap_law(dist - par[b, layout.P_BEADR], a, k)
+            f -= (fm / ti.max(dist, 1e-300)) * r
+        if par[b, layout.P_SURF] > 0.0:
+            fm, _e2 = gap_law((c - p).dot(nrm) - par[b, layout.P_BEADR], a, k)
+            f += fm * nrm
+    return f
+
+
+@ti.func
+def obstacle_energy(wv: ti.template(), par: ti.template(), b, n):
+    """[ends] The obstacles' energy at the stage positions (for the energy check)."""
+    en = 0.0
+    if par[b, layout.P_BEADR] > 0.0 or par[b, layout.P_SURF] > 0.0:
+        c, p, nrm = _bead_frame(wv, par, b, n)
+        for j in range(n):
+            _f, e1 = _node_obstacles(wv, par, b, j, n, c, p, nrm)
+            en += e1
+        if par[b, layout.P_BEADR] > 0.0 and par[b, layout.P_SURF] > 0.0:
+            _fm, e2 = gap_law((c - p).dot(nrm) - par[b, layout.P_BEADR], par[b, layout.P_WALLA],
+                              par[b, layout.P_WALLK])
+            en += e2
+    return en
 
 
 @ti.func

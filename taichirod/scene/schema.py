@@ -99,6 +99,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "(E = K(1 − cos θ), θ the end edge's tilt from the axis; implicit in the implicit integrator)",
                                  lambda v: 0 < v <= 50, "in (0, 50]")
            for w in ("start", "end")},
+        "end_bead_radius": Key("float", 0.0, "bead end: the radius R of a sphere carried by the end node (its "
+                               "centre R beyond the end along the axis), which the rod's nodes cannot enter "
+                               "(the r⁻¹⁰ gap law of range contact.radius); 0: no sphere", _nonneg, ">= 0"),
+        "surface": Key("bool", False, "clamped start: a plane through the clamp point normal to its tangent (a "
+                       "tweezers' surface) that the rod's nodes and the bead's sphere cannot cross"),
         **{f"{w}_force": Key("vec3", (0.0, 0.0, 0.0), f"free {w}: applied force [fx, fy, fz] on the {w} node")
            for w in ("start", "end")},
         **{f"{w}_moment": Key("float", 0.0, f"free or pinned {w}: applied twisting moment about the tangent "

@@ -268,6 +268,11 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
             and (scene.rod.perturbation == 0.0 or scene.rod.perturbation_shape == "none")):
         bad("rod.perturbation", "expected > 0 with both ends held: a straight inextensible rod held taut at both "
                                 "ends has no slack and an undetermined tension")
+    if ends["end_bead_radius"] > 0.0 and ends["end"] != "bead":
+        bad("ends.end_bead_radius", f"only applies to a bead end (ends.end = \"bead\"), got ends.end = \"{ends['end']}\"")
+    if ends["surface"] and ends["start"] != "clamped":
+        bad("ends.surface", f"needs a clamped start (the surface passes through the clamp), got ends.start = "
+                            f"\"{ends['start']}\"")
     held = scene.held_nodes("start") + scene.held_nodes("end")
     if scene.rod.nodes - held < 2:
         bad("rod.nodes", f"expected at least {held + 2} nodes with ends.start = \"{ends['start']}\" and "
