@@ -17,8 +17,9 @@ bending energy, which is then taken about κ0), NaN and 0 on rods without a rest
 end-to-end vector along the applied end force: a tether's extension; NaN without one). A [physical] scene adds the
 same quantities in the units their names carry: t_us, energy_kT, bending_kT, twist_kT, contact_energy_kT,
 end_force_*_pN, end_moment*_pNnm, extension_nm, extension_force_nm (NaN otherwise). With the start clamped, Wr is
-Fuller's writhe relative to the start clamp's tangent and Lk = Tw + Wr (a
-topological invariant while the far end's tangent is held too).
+Fuller's writhe relative to the start clamp's tangent, on the branch of the rod closed at
+infinity along that tangent (`writhe.tether_writhe`), and Lk = Tw + Wr (a topological invariant
+while the far end's tangent is held too).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import math
 
 import numpy as np
 
-from .writhe import fuller_writhe, writhe
+from .writhe import tether_writhe, writhe
 
 COLUMNS = ("t", "Tw", "Wr", "Lk", "energy", "kinetic", "spin", "bending", "twist", "length", "edge_error",
            "max_tension", "contact_energy", "min_distance", "dt", "steps", "rejected", "t_s", "length_m",
@@ -206,7 +207,7 @@ def compute(snap: dict, gamma: float, omega0: float, closed: bool, overdamped: b
     d = {"t": snap["t"]}
     tw_w = snap.get("twist_weights")
     d["Tw"] = total_twist(omega, h, closed, tw_w)
-    d["Wr"] = fuller_writhe(x, snap["writhe_axis"]) if "writhe_axis" in snap else writhe(x, closed=closed)
+    d["Wr"] = tether_writhe(x, snap["writhe_axis"]) if "writhe_axis" in snap else writhe(x, closed=closed)
     d["Lk"] = d["Tw"] + d["Wr"]
     d["kinetic"] = 0.0 if overdamped else kinetic_energy(v, h, closed)
     d["spin"] = 0.0 if overdamped else spin_energy(spin, h)

@@ -482,3 +482,27 @@ def fuller_writhe(points, axis) -> float:
     num = np.cross(a, b) @ e
     den = 1.0 + a @ e + b @ e + np.einsum("ij,ij->i", a, b)
     return float(np.sum(2.0 * np.arctan2(num, den)) / (2.0 * math.pi))
+
+
+TETHER_RAY_LENGTHS = 20          # the closing rays of `tether_writhe`: this many nodes each,
+TETHER_RAY_REACH = 50.0          # out to this many times the curve's extent, geometrically spaced
+
+
+def tether_writhe(points, axis) -> float:
+    """Fuller's writhe of an open rod whose ends are held along `axis` (`fuller_writhe`), on the
+    branch of the curve closed at infinity: Fuller's integral jumps by ±2 whenever a tangent
+    passes through −axis (the end loop of a plectoneme does), so its value is the closed
+    writhe only modulo 2. The branch is taken from the Gauss writhe of the rod extended by two
+    straight rays along the axis (backwards from the first point, forwards from the last; each
+    TETHER_RAY_LENGTHS nodes out to TETHER_RAY_REACH × the rod's extent, which fixes the writhe
+    far better than the ±1 the choice needs)."""
+    x = _points(points, "points")
+    e = np.asarray(axis, dtype=np.float64)
+    e = e / np.linalg.norm(e)
+    wf = fuller_writhe(x, e)
+    extent = max(float(np.max(np.linalg.norm(x - x[0], axis=1))), 1e-300)
+    reach = extent * np.geomspace(0.05, TETHER_RAY_REACH, TETHER_RAY_LENGTHS)
+    head = x[0] - reach[::-1, None] * e
+    tail = x[-1] + reach[:, None] * e
+    wg = writhe(np.concatenate([head, x, tail]), closed=False)
+    return wf + 2.0 * round((wg - wf) / 2.0)

@@ -413,9 +413,10 @@ def test_a_tweezers_tether_buckles_into_a_plectoneme_above_its_surface():
       turn (measured 26.3, 24.2, 22.5 at 10, 11, 12 turns), the strands in contact (closest pair
       < 3 contact radii);
     - no node ever enters the bead's sphere or crosses the surface (gaps ≥ 0 at every output);
-    - Lk = Tw + Wr (Fuller's writhe about the clamp tangent) equals the turns made modulo 2, to
-      1e-3: Fuller's formula jumps by ±2 when the tangent of a loop passes through −x̂ (a closed
-      writhe would be needed to count them)."""
+    - Lk = Tw + Wr equals the turns made to 1e-3 through the buckling and the loop's growth
+      (Wr: Fuller's writhe about the clamp tangent, on the branch of the rod closed at infinity:
+      Fuller's integral alone jumps by ±2 each time a loop's tangent passes through −x̂, and was
+      off by 2, 4 and 6 here)."""
     sc = _tweezers()
     sim = tr.Simulation(sc)
     lk0 = sim.diagnostics()["Lk"]
@@ -424,8 +425,7 @@ def test_a_tweezers_tether_buckles_into_a_plectoneme_above_its_surface():
         sim.advance_to(float(t))
         d = sim.diagnostics()
         turns = 0.1 * t
-        off = d["Lk"] - lk0 - turns
-        assert abs(off - 2.0 * round(off / 2.0)) < 1e-3, (t, off)
+        assert abs(d["Lk"] - lk0 - turns) < 1e-3, (t, d["Lk"] - lk0, turns)
         x = sim.snapshot()["x"]
         p = 0.5 * (x[0] + x[1])
         nrm = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])

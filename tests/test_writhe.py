@@ -389,3 +389,36 @@ def test_linking_number_of_very_thin_ribbon_is_integer():
     for eps in (1e-3, 1e-6, 1e-8):
         lk = taichirod.linking_number(x, x + eps * np.array([0.0, 0.0, 1.0]))
         assert abs(lk - round(lk)) < 1e-12, (eps, lk)
+
+
+def _looped_tether(lift):
+    """A straight rod along x with one loop of radius 1 (rising by 0.3 over the loop, so the
+    strands cross 0.3 apart), its height along the loop 0.3·θ/2π + lift·sin θ: lift > 0.048 turns
+    the loop's tangent at θ = π to pass below −x̂, lift < 0 above."""
+    a = np.stack([np.linspace(-6, 0, 61), np.zeros(61), np.zeros(61)], 1)
+    th = np.linspace(0, 2 * np.pi, 121)[1:]
+    loop = np.stack([np.sin(th), 1 - np.cos(th), 0.3 * th / (2 * np.pi) + lift * np.sin(th)], 1)
+    b = np.stack([np.linspace(0, 6, 61)[1:], np.zeros(60), np.full(60, 0.3)], 1)
+    return np.concatenate([a, loop, b])
+
+
+def test_tether_writhe_is_the_closed_branch_of_fullers():
+    # A tether with one loop, held along x at both ends: Fuller's integral (relative to x) is the
+    # writhe of the rod closed at infinity only modulo 2 (here it jumps to −1.0453 when the loop's
+    # tangent passes below −x̂); `tether_writhe` picks the branch from the Gauss writhe with short
+    # closing rays and equals the Gauss writhe with rays to 1e4 × the extent to 1e-6, either way.
+    from taichirod.writhe import fuller_writhe, tether_writhe, writhe
+    e = np.array([1.0, 0.0, 0.0])
+    ray = np.geomspace(0.1, 1e4, 400)
+    jumps = []
+    for lift in (0.2, -0.2):
+        x = _looped_tether(lift)
+        ext = np.concatenate([x[0] - ray[::-1, None] * e, x, x[-1] + ray[:, None] * e])
+        ref = writhe(ext, closed=False, method="exact")
+        wt = tether_writhe(x, e)
+        wf = fuller_writhe(x, e)
+        print(f"lift {lift}: Fuller {wf:.6f}, tether {wt:.6f}, closed by long rays {ref:.6f}")
+        assert abs(wt - ref) < 1e-6
+        assert abs((wt - wf) / 2.0 - round((wt - wf) / 2.0)) < 1e-12
+        jumps.append(round(wt - wf))
+    assert jumps == [2, 0]
