@@ -122,6 +122,8 @@ def batch_features(scenes) -> int:
         f |= layout.F_ENDS
     if any(sc.curved for sc in scenes):
         f |= layout.F_CURVED
+    if any(sc.ends.end_bead_radius > 0.0 or sc.ends.surface for sc in scenes):
+        f |= layout.F_OBSTACLES
     if any(sc.thermal.kT > 0.0 for sc in scenes):
         f |= layout.F_THERMAL
         if scenes[0].thermal.scheme == "midpoint":

@@ -23,6 +23,7 @@ F_ENDS = 16        # held (pinned/clamped), loaded or turned ends of an open rod
 F_THERMAL = 32     # thermal noise ([thermal]): random forces and torques, the Fixman force
 F_TMID = 64        # with F_THERMAL: the two-stage midpoint scheme (thermal.scheme = "midpoint"); without: Euler
 F_CURVED = 128     # a rest curvature κ0 in the material frame ([material] kappa0; `curvature`)
+F_OBSTACLES = 256  # with F_ENDS: a bead end's sphere or a surface ([ends] end_bead_radius, surface)
 
 # vec3 work slots
 V_XS = 0     # stage position (nodes)

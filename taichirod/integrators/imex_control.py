@@ -81,7 +81,8 @@ def stage_energy(wv: ti.template(), ws: ti.template(), par: ti.template(), b, n,
                 a = ti.Vector([par[b, layout.P_AX0 + 3 * k], par[b, layout.P_AX0 + 3 * k + 1],
                                par[b, layout.P_AX0 + 3 * k + 2]])
                 e += par[b, layout.P_KAL0 + k] * (1.0 - a.dot(e_j) / e_j.norm())
-        e += obstacle_energy(wv, par, b, n)          # a bead sphere and a surface
+        if ti.static(feats & layout.F_OBSTACLES):    # a bead sphere and a surface
+            e += obstacle_energy(wv, par, b, n)
     return e
 
 

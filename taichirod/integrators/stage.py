@@ -71,8 +71,6 @@ def end_force(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n)
     if i >= n - 2 and par[b, layout.P_KAL1] > 0.0:
         g = bead_alignment(wv, ws, par, b, n - 2, 1)
         f += g if i == n - 1 else -g
-    if par[b, layout.P_BEADR] > 0.0 or par[b, layout.P_SURF] > 0.0:
-        f += obstacle_force(wv, par, b, i, n)
     return f
 
 
@@ -159,17 +157,17 @@ def obstacle_force(wv: ti.template(), par: ti.template(), b, i, n):
 
 @ti.func
 def obstacle_energy(wv: ti.template(), par: ti.template(), b, n):
-    """[ends] The obstacles' energy at the stage positions (for the energy check)."""
+    """[ends] The obstacles' energy at the stage positions (for the energy check; compiled with
+    layout.F_OBSTACLES, 0 on a rod of the batch without them)."""
     en = 0.0
-    if par[b, layout.P_BEADR] > 0.0 or par[b, layout.P_SURF] > 0.0:
-        c, p, nrm = _bead_frame(wv, par, b, n)
-        for j in range(n):
-            _f, e1 = _node_obstacles(wv, par, b, j, n, c, p, nrm)
-            en += e1
-        if par[b, layout.P_BEADR] > 0.0 and par[b, layout.P_SURF] > 0.0:
-            _fm, e2 = gap_law((c - p).dot(nrm) - par[b, layout.P_BEADR], par[b, layout.P_WALLA],
-                              par[b, layout.P_WALLK])
-            en += e2
+    c, p, nrm = _bead_frame(wv, par, b, n)
+    for j in range(n):
+        _f, e1 = _node_obstacles(wv, par, b, j, n, c, p, nrm)
+        en += e1
+    if par[b, layout.P_BEADR] > 0.0 and par[b, layout.P_SURF] > 0.0:
+        _fm, e2 = gap_law((c - p).dot(nrm) - par[b, layout.P_BEADR], par[b, layout.P_WALLA],
+                          par[b, layout.P_WALLK])
+        en += e2
     return en
 
 
@@ -325,6 +323,8 @@ def elastic_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
             f -= par[b, layout.P_ETA1] * node_mass(h, i, n, closed) * wv[b, i, layout.V_VS]
         if ti.static(feats & layout.F_ENDS):          # applied end forces (free ends; [ends])
             f += end_force(wv, ws, par, b, i, n)
+        if ti.static(feats & layout.F_OBSTACLES):     # a bead's sphere, a surface
+            f += obstacle_force(wv, par, b, i, n)
         wv[b, i, layout.V_Q] = f
 
 

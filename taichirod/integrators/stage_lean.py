@@ -24,7 +24,7 @@ from .. import thermal
 from ..grid import inv_mass, wrap
 from ..tridiagonal import factor_lean, inv_mass_held, mobility, row_t, solve_lean
 from .arrays import INT2, SCA2, SCA3, VEC2, VEC3
-from .stage import drag_and_load, end_force, load_stage
+from .stage import drag_and_load, end_force, load_stage, obstacle_force
 
 @ti.func
 def _edge_lean(wv: ti.template(), ws: ti.template(), b, j, n, closed: ti.template()):
@@ -161,6 +161,8 @@ def _node_force_from(wv: ti.template(), ws: ti.template(), par: ti.template(), b
         f += drag_and_load(wv, par, b, i, n, mu, wv[b, i, layout.V_VS], closed, feats)
     if ti.static(feats & layout.F_ENDS):          # applied end forces (free ends; [ends])
         f += end_force(wv, ws, par, b, i, n)
+    if ti.static(feats & layout.F_OBSTACLES):     # a bead's sphere, a surface
+        f += obstacle_force(wv, par, b, i, n)
     wv[b, i, layout.V_Q] = f
     return f
 
