@@ -219,7 +219,8 @@ def scene_reference() -> str:
         "only on an end free to turn; `*_turns` need `*_turn_time`, and not together with `*_turn_rate`; a "
         "straight rod held at both ends needs `rod.perturbation > 0`; enough nodes beyond the held ones;",
         "- `thermal.kT > 0` needs `run.integrator = \"implicit\"`, a fixed `run.dt`, no growth, "
-        "and (overdamped) `drag.tangential_ratio = 1`; `thermal.match_persistence` needs `thermal.kT > 0`;",
+        "and (overdamped, `drag.tangential_ratio ≠ 1`) a ratio in [0.25, 1] with `thermal.scheme = \"midpoint\"`; "
+        "`thermal.match_persistence` needs `thermal.kT > 0`;",
         "- `model.dynamics = \"overdamped\"` needs `run.integrator = \"implicit\"`;",
         "- with contact, enough nodes that the exclusion window fits on the rod;",
         "- the implicit integrator on a closed rod needs `rod.nodes` ≥ 5;",

@@ -26,6 +26,17 @@ ENERGY_RISE_INERTIAL = 1e-12
 ENERGY_RISE_OVERDAMPED = 1e-10
 
 
+def fixman_factor(scene) -> float:
+    """The multiple of the Fixman force (kT/2)∇ln det G that samples the
+    ensemble `thermal.fixman` asks for (true: the stiff filament; false: the
+    rigid rods, which carry the extra factor √det G). Langevin dynamics with
+    rigid edges samples the rigid ensemble: 1 and 0. The overdamped projected
+    step samples the stiff filament by itself: 0 and −1 (`thermal` module)."""
+    if scene.overdamped:
+        return 0.0 if scene.thermal.fixman else -1.0
+    return 1.0 if scene.thermal.fixman else 0.0
+
+
 def rod_parameters(scene: Scene) -> np.ndarray:
     """The per-rod parameter row (layout.P_*) of a scene at t = 0."""
     p = np.zeros(layout.NP)
@@ -74,7 +85,7 @@ def rod_parameters(scene: Scene) -> np.ndarray:
         p[layout.P_WALLK] = scene.contact.strength / (scene.material.gamma * a ** 3) * scene.h ** 2
     p[layout.P_KT] = scene.thermal.kT
     p[layout.P_SEED] = scene.thermal.seed
-    p[layout.P_FIXMAN] = float(scene.thermal.fixman)
+    p[layout.P_FIXMAN] = fixman_factor(scene)
     if scene.run.integrator == "implicit":
         p[layout.P_DT] = resolve_dt(scene)
         p[layout.P_DT_MAX] = implicit_dt_max(scene) if adaptive(scene) else p[layout.P_DT]

@@ -6,8 +6,9 @@ implicit.md §5).
 Noise (drawn once per step, constant over it; the partner of each drag):
   node i, drag η1 μ_i (inertial: per unit mass·length; overdamped η1 = ζ⊥):
       F_i = √(2 η1 μ_i kT / dt) z,  z ~ N(0, I₃);
-      resistive-force drag (inertial): [I − (1 − √r) n nᵀ] F_i, r = ζ∥/ζ⊥, n the node tangent,
-      so that ⟨F Fᵀ⟩ = 2kT·(drag tensor)/dt;
+      resistive-force drag: [I − (1 − √r) n nᵀ] F_i, r = ζ∥/ζ⊥, n the node tangent,
+      so that ⟨F Fᵀ⟩ = 2kT·(drag tensor)/dt; overdamped, with a drift of the
+      tangent-dependent mobility (`mobility_drift`);
   edge j, inertial: the spin m_j (kinetic energy h m²/2, damping η2) gets the rate
       ξ_j = √(2 η2 kT / (h dt)) z;
   edge j, overdamped (torque balance ζ_r h m = C h ω_s + torque):
@@ -22,13 +23,16 @@ Fixman force. Rigid edges sample the configurations with the metric factor
 constraint Gram matrix weighted by the inverse node weights (Fixman 1974;
 Hinch 1994):
     G_jj = w_j⁻¹ + w_{j+1}⁻¹,  G_{j,j+1} = −w_{j+1}⁻¹ c_{j+1},  c_v = t_{v−1}·t_v,
-the very matrix of the tension solve (inertial: the masses; overdamped,
-isotropic drag: the mobilities, the same up to a constant). The potential
+the very matrix of the tension solve of the inertial model. The potential
 U_F = (kT/2) ln det G cancels it:
     ∂U_F/∂c_v = −kT w_v⁻¹ (G⁻¹)_{v−1,v}  (the entry coupling the edges at vertex v),
 computed in O(N) from the forward and backward pivots of G,
 (T⁻¹)_{j,j+1} = −b_j / (d_j e_{j+1} − b_j²), and on a closed rod with the
-Woodbury correction of the two corner entries.
+Woodbury correction of the two corner entries. The factor P_FIXMAN multiplies
+it: inertial, 1 for the stiff filament and 0 for the rigid ensemble; overdamped,
+0 and −1, because the projected Brownian step samples the stiff filament
+without it (measured on the rough chain: 1.001 ± 0.006 of the stiff chain's
+1 − ⟨cos φ⟩ without, 0.948 ± 0.006 with it; `batch.fixman_factor`).
 """
 
 import taichi as ti
@@ -218,6 +222,54 @@ def _fixman_weights(wv: ti.template(), ws: ti.template(), par: ti.template(), b,
 
 
 @ti.func
+def tangent_dyad_divergence(wv: ti.template(), ws: ti.template(), b, i, n, closed: ti.template()):
+    """d_i = ∇_{x_i}·(n nᵀ) for the node tangent n = s/|s|, s = t_{i−1} + t_i:
+    (∂n)n + n tr(∂n) with ∂n = (I − nnᵀ)(∂s/∂x_i)/|s|, ∂s/∂x_i = (I − t₋t₋ᵀ)/l₋ −
+    (I − t₊t₊ᵀ)/l₊ (equal edges: (t₊ − t₋)/(2h), toward the centre of
+    curvature); an open rod's end node, whose tangent is its edge's: ∓2t/l."""
+    ne = n if ti.static(closed) else n - 1
+    d = ti.Vector([0.0, 0.0, 0.0])
+    if ti.static(not closed) and i == 0:
+        d = -2.0 * wv[b, 0, layout.V_T] / ws[b, 0, layout.S_L]
+    elif ti.static(not closed) and i == n - 1:
+        d = 2.0 * wv[b, ne - 1, layout.V_T] / ws[b, ne - 1, layout.S_L]
+    else:
+        im = wrap(i - 1, n, closed)
+        tm = wv[b, im, layout.V_T]
+        tp = wv[b, i, layout.V_T]
+        s = tm + tp
+        sn = s.norm()
+        nt = s / sn
+        eye = ti.Matrix.identity(ti.f64, 3)
+        ds = (eye - tm.outer_product(tm)) / ws[b, im, layout.S_L] - (eye - tp.outer_product(tp)) / ws[b, i, layout.S_L]
+        dn = (eye - nt.outer_product(nt)) @ ds / sn
+        d = dn @ nt + nt * dn.trace()
+    return d
+
+
+DRIFT_FACTOR = 0.5     # the measured factor of the midpoint scheme's divergence drift (`mobility_drift`)
+
+
+@ti.func
+def mobility_drift(wv: ti.template(), ws: ti.template(), par: ti.template(), b, i, n, nt, closed: ti.template()):
+    """The drift force of the tangent-dependent mobility M_i = a_i[I + (1/r − 1)nnᵀ]
+    (overdamped resistive-force drag, r = ζ∥/ζ⊥, a_i = 1/(ζ⊥μ_i); the midpoint
+    scheme, `F_TMID`, the only one that takes it): with d = ∇_{x_i}·(nnᵀ),
+        force M_i⁻¹u = DRIFT_FACTOR·kT (r^{−1/2} − 1)[I + (r^{1/2} − 1)nnᵀ] d,
+    u = DRIFT_FACTOR·kT M^{1/2}∇·M^{1/2}. For a free node that u with the factor 1
+    is what the midpoint rule misses of the Itô drift kT∇·M (the noise's amplitude
+    M^{1/2} taken at the midpoint supplies the other half, (∂M^{1/2})M^{1/2}). The
+    edges' constraints change both halves (the projection's own dependence on M),
+    and the factor ½ is measured, not derived: it makes the rough chain
+    (h = Lp/3.1) sample the stiff chain's joints at r = ¼ and ½, where the
+    factor 1 gave −5.4 % and −1.8 % and no drift +4.5 % and +2 % (docs: thermal)."""
+    r = par[b, layout.P_TRATIO]
+    d = tangent_dyad_divergence(wv, ws, b, i, n, closed)
+    sr = ti.sqrt(r)
+    return DRIFT_FACTOR * par[b, layout.P_KT] * (1.0 / sr - 1.0) * (d + (sr - 1.0) * nt.dot(d) * nt)
+
+
+@ti.func
 def thermal_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n, closed: ti.template(),
                    feats: ti.template()):
     """V_Q += the step's random force and the Fixman force −∇U_F (at the stage
@@ -241,9 +293,10 @@ def thermal_forces(wv: ti.template(), ws: ti.template(), par: ti.template(), b0,
     for b, i in ti.ndrange((b0, b1), n):
         f = wv[b, i, layout.V_NZ]
         if ti.static(feats & layout.F_ANISO):
-            if ti.static(not (feats & layout.F_OVERDAMPED)):
-                nt = node_tangent(wv, b, i, n, closed)
-                f -= (1.0 - ti.sqrt(par[b, layout.P_TRATIO])) * nt.dot(f) * nt
+            nt = node_tangent(wv, b, i, n, closed)
+            f -= (1.0 - ti.sqrt(par[b, layout.P_TRATIO])) * nt.dot(f) * nt
+            if ti.static(feats & layout.F_OVERDAMPED):
+                f += mobility_drift(wv, ws, par, b, i, n, nt, closed)
         # −∂U_F/∂x_i = ∂U_F/∂e_i − ∂U_F/∂e_{i−1}
         if ti.static(closed) or i < ne:
             f += wv[b, i, layout.V_FXE]

@@ -15,8 +15,8 @@ units of the overdamped model:
   ζ⊥ = 4πμ/(ln(L/a) + 0.5), ζ∥ = ζ⊥/2, and the rotational drag of a cylinder
   spinning about its axis ζ_r = 4πμa² (a the hydrodynamic radius),
 - thermal noise: `thermal.kT` may be a temperature ("298.15 K"), giving
-  kT = k_B·T·ℓ/C in the energy unit C/ℓ; with noise the drag is isotropic
-  (ζ∥ = ζ⊥), as the overdamped thermal scheme needs,
+  kT = k_B·T·ℓ/C in the energy unit C/ℓ (the drag stays ζ∥ = ζ⊥/2 with
+  noise: the overdamped thermal step carries the anisotropic mobility's drift),
 - closed DNA: the supercoiling density σ gives the excess linking number
   ΔLk = σ·Lk0, Lk0 = bp/10.5, which starts as twist (ω0 = 0 measures twist
   from the relaxed double helix).
@@ -217,7 +217,7 @@ def _derived(key: str, what: str, f, given) -> float:
 DERIVED = {
     "material.gamma": "physical.bending_persistence and physical.twist_persistence",
     "drag.eta1": "physical.viscosity (the time unit makes ζ⊥ = 1)",
-    "drag.tangential_ratio": "physical (slender-body drag: ζ∥/ζ⊥ = 1/2; 1 with thermal noise)",
+    "drag.tangential_ratio": "physical (slender-body drag: ζ∥/ζ⊥ = 1/2)",
     "drag.rotational": "physical.viscosity and physical.hydrodynamic_radius",
     "contact.radius": "physical.radius",
     "contact.debye_length": "physical.salt (and physical.temperature)",
@@ -450,18 +450,12 @@ def convert(raw: dict) -> Units | None:
                          lambda: 4.0 * math.pi * mu / (math.log(L / a_hydro) + 0.5), phys.get(a_key[len(p):]))
     zeta_par = 0.5 * zeta_perp
     # [thermal] kT as a temperature ("298.15 K"): the bath's kT in the energy unit C/ℓ,
-    # kT = k_B·T·ℓ/C (so A/kT = Lp/ℓ at the persistence lengths' temperature). With noise
-    # the drag is isotropic (ζ∥ = ζ⊥): the overdamped noise of the tangent-dependent
-    # mobility would need a divergence drift that is not implemented; the equilibrium
-    # does not depend on the drag, the axial diffusion is 2× slower than in water.
+    # kT = k_B·T·ℓ/C (so A/kT = Lp/ℓ at the persistence lengths' temperature).
     thermal = raw.get("thermal") if isinstance(raw.get("thermal"), dict) else {}
     kt_given = thermal.get("kT", 0.0)
     if isinstance(kt_given, str):
         kt_bath = KB * temperature("thermal.kT", kt_given)
         thermal["kT"] = kt_bath * ell / C
-    kt = thermal.get("kT", 0.0)
-    if isinstance(kt, (int, float)) and not isinstance(kt, bool) and kt > 0.0:     # (the schema checks bad types)
-        zeta_par = zeta_perp
     zeta_rot = _derived(a_key, "rotational drag ζ_r = 4πμa²", lambda: 4.0 * math.pi * mu * a_hydro ** 2,
                         phys.get(a_key[len(p):]))
     tau = _derived(ell_key, "time unit τ = ζ⊥ℓ⁴/C", lambda: zeta_perp * ell ** 4 / C,

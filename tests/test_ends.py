@@ -4,12 +4,15 @@ under a dead load, a cantilever's reaction and tip deflection, a twisted
 clamped rod (Tw = n, Lk by Fuller's writhe exact), and bad input."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import taichirod as tr
 from taichirod.errors import SceneError
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
 def _ellip_ke(m):
@@ -447,3 +450,30 @@ def test_tweezers_obstacle_input_errors():
                       ({"start": "pinned", "surface": True}, "ends.surface")):
         with pytest.raises(SceneError, match=key.replace(".", r"\.")):
             tr.scene_from_dict({**base, "ends": ends})
+
+
+def test_a_thermal_bead_keeps_the_linking_number_it_was_turned_to():
+    """scenes/dna_tweezers.toml (1020 bp at 1 pN, 25 °C, Brownian, contact, bead of 20 nm) turned
+    1.5 times over 1.5 µs, to 2 µs (20 000 steps of 0.1 ns): Lk = Tw + Wr equals the bead's turns
+    within 1e-3 at every output (measured ≤ 5e-5) while the noise moves the bead's end edge off the
+    field's axis (tilt > 1°) and Tw and Wr fluctuate. The bead's edge carries the bead's frame
+    (the smallest rotation from the axis to its tangent, turned); time-parallel transport of that
+    edge's frame shed 0.1 turns in 0.5 µs through the holonomy of the tilting tangent."""
+    sc = tr.load_scene(SCENES / "dna_tweezers.toml", {"ends.end_turns": 1.5, "ends.end_turn_time": "1.5 us",
+                                                      "physical.t_end": "2 us"})
+    sim = tr.Simulation(sc)
+    lk0 = sim.diagnostics()["Lk"]
+    unit = sc.units.time_s * 1e6                 # µs per model time unit
+    tilts, tws = [], []
+    for k in range(1, 5):
+        t_us = 0.5 * k
+        sim.advance_to(t_us / unit)
+        d = sim.diagnostics()
+        turns = min(t_us, 1.5)
+        assert abs(d["Lk"] - lk0 - turns) < 1e-3, (t_us, d["Lk"] - lk0, turns)
+        x = sim.snapshot()["x"]
+        e = (x[-1] - x[-2]) / np.linalg.norm(x[-1] - x[-2])
+        tilts.append(math.degrees(math.acos(min(1.0, e[0]))))
+        tws.append(d["Tw"])
+    print("bead tilts (deg):", [round(a, 2) for a in tilts], "Tw:", [round(t, 3) for t in tws])
+    assert max(tilts) > 1.0

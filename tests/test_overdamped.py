@@ -286,15 +286,15 @@ def test_bad_physical_quantities_name_the_key(bad, key):
 def test_physical_thermal_kT_is_a_temperature():
     """thermal.kT = "298.15 K" in a physical scene: kT = k_B·T·ℓ/C, so the
     bending persistence length A/kT is Lp/ℓ (50 nm here); with noise the drag
-    is isotropic (tangential_ratio 1, the overdamped thermal scheme's), and a
-    few noisy steps keep Lk and the edges. A temperature in a nondimensional
+    stays the slender body's (tangential_ratio ½, with the mobility's drift), and
+    a few noisy steps keep Lk and the edges. A temperature in a nondimensional
     scene, or below absolute zero, is refused with the key named."""
     noisy = {**DNA, "thermal": {"kT": "298.15 K", "seed": 3}, "run": {"dt": 2e-5}}
     sc = tr.scene_from_dict(noisy)
     u = sc.units
     assert sc.thermal.kT == pytest.approx(1.380649e-23 * 298.15 * u.length_m / u.energy_length_Jm, rel=1e-12)
     assert (1.0 / sc.material.gamma) / sc.thermal.kT * u.length_m == pytest.approx(50e-9, rel=1e-12)
-    assert sc.drag.tangential_ratio == 1.0 and tr.scene_from_dict(DNA).drag.tangential_ratio == 0.5
+    assert sc.drag.tangential_ratio == 0.5 and tr.scene_from_dict(DNA).drag.tangential_ratio == 0.5
     hot = tr.scene_from_dict({**noisy, "thermal": {"kT": "596.3 K"}})
     assert hot.thermal.kT == pytest.approx(2.0 * sc.thermal.kT, rel=1e-12)
     sim = tr.Simulation(sc)

@@ -320,7 +320,10 @@ def test_thermal_input_errors():
     with pytest.raises(SceneError, match="thermal.kT"):
         _scene(run={"integrator": "rk4", "dt": 1e-4})
     with pytest.raises(SceneError, match="drag.tangential_ratio"):
-        _scene(model="overdamped", drag={"tangential_ratio": 0.5})
+        _scene(model="overdamped", drag={"tangential_ratio": 0.1})
+    with pytest.raises(SceneError, match="thermal.scheme"):
+        _scene(model="overdamped", drag={"tangential_ratio": 0.5}, thermal={"scheme": "euler"})
+    assert _scene(model="overdamped", drag={"tangential_ratio": 0.5}).drag.tangential_ratio == 0.5
     with pytest.raises(SceneError, match="thermal.kT"):
         _scene(kT=-1.0)
     with pytest.raises(UserError, match="thermal.kT"):
@@ -407,6 +410,89 @@ def test_fixman_force_on_a_rough_chain():
     assert abs((1.0 - m) / (1.0 - c_ex) - 1.0) < 0.02, (1.0 - m, se, 1.0 - c_ex)
     assert abs(math.log(c_ex) / math.log(m) - 1.0) < 0.02
     assert (1.0 - m_off) / (1.0 - c_ex) > 1.03, (1.0 - m_off, se_off, 1.0 - c_ex)
+
+
+def _per_rod_joint_excess(scene, rods, t_eq, t_end, every):
+    """(mean, standard error) over the rods of each rod's (1 − ⟨cos φ⟩)/exact, the
+    exact value the stiff chain's (independent joints)."""
+    ens = tr.Ensemble([scene] * rods)
+    ens.advance_to(t_eq)
+    t = t_eq
+    per = [[] for _ in range(rods)]
+    while t < t_end - 1e-12:
+        t += every
+        ens.advance_to(t)
+        for k, c in enumerate(_joint_cos(ens.snapshots())):
+            per[k].append(c)
+    exact = 1.0 - stats.discrete_joint_cos(1.0 / scene.thermal.kT, scene.h)
+    r = np.array([(1.0 - np.mean(p)) / exact for p in per])
+    return r.mean(), r.std(ddof=1) / math.sqrt(rods)
+
+
+@pytest.mark.slow
+def test_overdamped_rough_chain_samples_the_stiff_chain():
+    """The overdamped (Brownian) step on the rough chain (h = Lp/3.1, N = 32, L = 10 Lp, ζ⊥ = 1,
+    midpoint, dt = 1e-4, 16 rods × 3.5 time units after 0.5; the joints decorrelate in ≈ 0.01):
+    1 − ⟨cos φ⟩ against the stiff chain's exact value, within 4 SE + 1.5 % (the step's own bias at
+    dt = 1e-4 measured +0.9 %, +0.1 % at 5e-5):
+    - isotropic drag, `fixman = true`: the projected step samples the stiff chain without the
+      Fixman force (measured 1.017 ± 0.008; with the force, seed 7, it was 0.955: the correction
+      applied twice);
+    - `fixman = false`: the rigid ensemble, which bends more, > +3 % (measured 1.070, the inertial
+      rigid ensemble's +5.3 % of `test_fixman_force_on_a_rough_chain`);
+    - resistive-force drag ζ∥/ζ⊥ = ½ and ¼ with the mobility drift: the stiff chain again
+      (measured 1.013, 1.013; the drift's factor ½ was measured on this chain at dt = 5e-5, seed 7:
+      0.9997, 1.0004; without the drift +2 %, +4.5 %)."""
+    def scene(**over):
+        return _scene(nodes=32, length=10.0, kT=1.0, dt=1e-4, model="overdamped", eta=1.0,
+                      thermal={"seed": 21, **over.pop("thermal", {})}, **over)
+    res = {}
+    for name, sc in (("stiff", scene()), ("rigid", scene(thermal={"fixman": False})),
+                     ("ratio 1/2", scene(drag={"tangential_ratio": 0.5})),
+                     ("ratio 1/4", scene(drag={"tangential_ratio": 0.25}))):
+        res[name] = _per_rod_joint_excess(sc, 16, 0.5, 4.0, 0.02)
+        print(f"overdamped rough chain, {name}: (1 − <cos φ>)/exact = {res[name][0]:.4f} ± {res[name][1]:.4f}")
+    for name in ("stiff", "ratio 1/2", "ratio 1/4"):
+        m, se = res[name]
+        assert abs(m - 1.0) < 4 * se + 0.015, (name, m, se)
+    assert res["rigid"][0] > 1.03 + 2 * res["rigid"][1], res["rigid"]
+
+
+@pytest.mark.slow
+def test_overdamped_filament_with_slender_body_drag_diffuses_at_kT_over_zeta_L():
+    """A stiff filament in the overdamped model with slender-body drag, ζ∥ = ζ⊥/2 (L = 1,
+    Lp = 20 L, N = 12, ζ⊥ = 1, dt = 5e-4, 16 rods × 19.8 time units): its centre of mass (the
+    node-weighted mean) diffuses along its axis at D∥ = kT/(ζ∥L) and across it at
+    D⊥ = kT/(ζ⊥L) (the rigid rod's translational diffusion), each within 3 %. Displacements over
+    τ = 0.01 are resolved along the end-to-end axis at the interval's midpoint (the rod turns by
+    ≈ 0.15 rad in τ: the mixing of the two is ≈ 0.5 %); ≈ 32 000 intervals, statistical errors
+    ≈ 0.8 % and 0.6 %. Measured 0.985, 1.012. With isotropic drag, as before, D∥ was D⊥: 2× slow."""
+    n, L, kT, tau = 12, 1.0, 0.05, 0.01
+    sc = _scene(nodes=n, length=L, kT=kT, dt=5e-4, model="overdamped", eta=1.0, material={"gamma": 1.0},
+                rod={"shape": "line"}, drag={"tangential_ratio": 0.5}, thermal={"seed": 11})
+    mu = np.full(n, sc.h)
+    mu[0] = mu[-1] = 0.5 * sc.h
+    ens = tr.Ensemble([sc] * 16)
+    t = 0.2
+    ens.advance_to(t)
+    prev = ens.snapshots()
+    par, perp = [], []
+    while t < 20.0 - 1e-9:
+        t += tau
+        ens.advance_to(t)
+        cur = ens.snapshots()
+        for a, b in zip(prev, cur):
+            u = (a["x"][-1] - a["x"][0]) + (b["x"][-1] - b["x"][0])
+            u /= np.linalg.norm(u)
+            dx = mu @ (b["x"] - a["x"]) / L
+            p = dx @ u
+            par.append(p * p)
+            perp.append(dx @ dx - p * p)
+        prev = cur
+    d_par = np.mean(par) / (2 * tau) / (kT / (0.5 * L))
+    d_perp = np.mean(perp) / (4 * tau) / (kT / L)
+    print(f"D∥ = {d_par:.4f}·kT/(ζ∥L), D⊥ = {d_perp:.4f}·kT/(ζ⊥L) over {len(par)} intervals")
+    assert abs(d_par - 1.0) < 0.03 and abs(d_perp - 1.0) < 0.03, (d_par, d_perp)
 
 
 @pytest.mark.slow

@@ -14,7 +14,7 @@ from .. import banded
 from .. import layout
 from ..grid import node_mass, valid_vertex, wrap
 from ..elastic import canonical_director, parallel_transport, reference_twist, reference_twist_change_from
-from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, solve_lean
+from ..tridiagonal import constraint_force, free_factor, inv_mass_held, is_held, mobility, solve_lean
 from .stage import held_velocity
 from .stage_lean import compute_edges_lean
 
@@ -355,11 +355,15 @@ def start_frames(x: ti.template(), wv: ti.template(), ws: ti.template(), b0, b1,
 
 @ti.func
 def geometric_twist(x: ti.template(), wv: ti.template(), ws: ti.template(), par: ti.template(), b0, b1, n,
-                    closed: ti.template()):
+                    closed: ti.template(), feats: ti.template()):
     """S_WS += (the reference-twist change from the step's start x to the stage
     positions, whose unit tangents are in V_T) / h: the geometric twist (paper
     eq. 12) of the motion so far, exactly (implicit.md §3). The start's
-    tangents, directors and reference twist come from `start_frames`."""
+    tangents, directors and reference twist come from `start_frames`.
+    A bead end's edge carries the bead's frame: the frame carried from the
+    field's axis â to its tangent by the smallest rotation, turned by the
+    bead's turns (not its time-parallel transport, whose holonomy would let a
+    thermally tilting end shed linking number); `_bead_holonomy`."""
     ne = n if ti.static(closed) else n - 1
     for b, j in ti.ndrange((b0, b1), ne):
         wv[b, j, layout.V_DN] = parallel_transport(wv[b, j, layout.V_T0], wv[b, j, layout.V_T], wv[b, j, layout.V_D0])
@@ -370,6 +374,24 @@ def geometric_twist(x: ti.template(), wv: ti.template(), ws: ti.template(), par:
                                              wv[b, im, layout.V_DN], wv[b, i, layout.V_DN])
             ws[b, i, layout.S_GH] = dm
             ws[b, i, layout.S_WS] += dm / par[b, layout.P_H]
+    if ti.static((feats & layout.F_ENDS) and not closed):
+        for b in range(b0, b1):
+            if par[b, layout.P_KAL0] > 0.0:      # edge 0: vertex 1's twist is θ_1 − θ_0
+                ws[b, 1, layout.S_WS] -= _bead_holonomy(wv, par, b, 0, layout.P_AX0) / par[b, layout.P_H]
+            if par[b, layout.P_KAL1] > 0.0:      # edge n−2: vertex n−2's twist is θ_{n−2} − θ_{n−3}
+                ws[b, n - 2, layout.S_WS] += _bead_holonomy(wv, par, b, n - 2, layout.P_AX1) / par[b, layout.P_H]
+
+
+@ti.func
+def _bead_holonomy(wv: ti.template(), par: ti.template(), b, j, ax: ti.template()):
+    """The angle by which edge j's material frame must turn about its tangent, on top of its time-parallel
+    transport from the step's start tangent t0 (V_T0) to t1 (V_T), to stay the bead's frame (the smallest
+    rotation from the axis â to the tangent): minus the solid angle of the geodesic triangle (â, t0, t1),
+    2·atan2(â·(t0 × t1), 1 + â·t0 + â·t1 + t0·t1) (Van Oosterom & Strackee 1983)."""
+    a = ti.Vector([par[b, ax], par[b, ax + 1], par[b, ax + 2]])
+    t0 = wv[b, j, layout.V_T0]
+    t1 = wv[b, j, layout.V_T]
+    return -2.0 * ti.atan2(a.dot(t0.cross(t1)), 1.0 + a.dot(t0) + a.dot(t1) + t0.dot(t1))
 
 
 @ti.func
@@ -400,7 +422,10 @@ def _newton_sweep(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
     (below NEWTON_ROUNDOFF·max|x|/h: an edge vector is a difference of
     positions); returns whether it stepped."""
     ne = n if ti.static(closed) else n - 1
-    compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~layout.F_OVERDAMPED)
+    if ti.static(_mobility_metric(feats)):
+        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
+    else:
+        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~layout.F_OVERDAMPED)
     worst = 0.0
     extent = 0.0
     for b, j in ti.ndrange((b0, b1), ne):
@@ -418,8 +443,23 @@ def _newton_sweep(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
         for b in range(b0, b1):
             solve_lean(ws, par, b, n, closed)
         for b, i in ti.ndrange((b0, b1), n):
-            wv[b, i, layout.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed, feats)
+            if ti.static(_mobility_metric(feats)):
+                wv[b, i, layout.V_XS] += mobility(wv, par, b, i, n, constraint_force(wv, ws, b, i, n, closed), closed,
+                                                  feats)
+            else:
+                wv[b, i, layout.V_XS] += constraint_force(wv, ws, b, i, n, closed) * inv_mass_held(par, b, i, n, closed,
+                                                                                                feats)
     return stepped
+
+
+def _mobility_metric(feats) -> bool:
+    """Whether the position projection runs in the metric of the mobilities
+    (a noisy overdamped rod with resistive-force drag) instead of the masses:
+    the projection back onto |e_j| = h then runs along the directions in which
+    the noise's velocity was projected (with the masses the rough chain's
+    joints came out 3.5 % lower at ζ∥/ζ⊥ = ½, with the drift at full strength).
+    A plain function of the compile-time feature bits."""
+    return bool((feats & layout.F_OVERDAMPED) and (feats & layout.F_ANISO) and (feats & layout.F_THERMAL))
 
 
 @ti.func
@@ -460,7 +500,7 @@ def implicit_stage(x: ti.template(), wv: ti.template(), ws: ti.template(), par: 
     linear_bending(wv, par, layout.V_XS, layout.V_KX2, b0, b1, n, closed, feats)
     solve_motion(wv, ws, par, b0, b1, n, closed, feats)
     project_stage(wv, ws, par, b0, b1, n, closed, feats, serial)
-    geometric_twist(x, wv, ws, par, b0, b1, n, closed)
+    geometric_twist(x, wv, ws, par, b0, b1, n, closed, feats)
     solve_twist(ws, par, b0, b1, n, closed, feats)
 
 

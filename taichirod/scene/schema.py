@@ -128,9 +128,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                   _nonneg, ">= 0"),
         "seed": Key("int", 0, "seed of the noise: the same seed gives a bit-identical run (the k-th copy of a scene "
                     "in an ensemble draws stream k)", lambda v: 0 <= v < 2 ** 52, "in [0, 2⁵²)"),
-        "fixman": Key("bool", True, "add the Fixman potential (kT/2)·ln det G, so that the rigid edges sample a "
-                      "stiff filament's Boltzmann distribution in its bending angles (false: the rigid-rod "
-                      "ensemble, with the extra metric factor √det G)"),
+        "fixman": Key("bool", True, "sample a stiff filament's Boltzmann distribution in its bending angles "
+                      "(inertial: the Fixman potential (kT/2)·ln det G is added; the overdamped step samples it "
+                      "by itself); false: the rigid-rod ensemble, with the extra metric factor √det G"),
         "scheme": Key("str", "midpoint", "the stochastic step: 'midpoint' (two evaluations: the explicit part by "
                       "the midpoint rule, second order for the frozen-noise flow) or 'euler' (one evaluation, "
                       "explicit Euler: weak order 1; the scheme of the earlier taichirod versions)",

@@ -279,11 +279,12 @@ def _check_ends(scene: Scene, resolved: dict, bad) -> None:
                          f"ends.end = \"{ends['end']}\", got {scene.rod.nodes}")
 
 
+ANISO_NOISE_RATIOS = (0.25, 1.0)     # ζ∥/ζ⊥ of overdamped thermal runs: where the mobility drift is validated
+
+
 def _check_thermal(scene: Scene, bad) -> None:
     """The rules of [thermal]: the implicit integrator's thermal scheme with a
-    fixed step; no growth; isotropic drag for the overdamped
-    model (its anisotropic mobility depends on the tangent and would need a
-    divergence drift that is not implemented)."""
+    fixed step; no growth."""
     if scene.thermal.kT == 0.0:
         if scene.thermal.match_persistence:
             bad("thermal.match_persistence", "expected thermal.kT > 0 (the renormalised stiffness gives the "
@@ -298,6 +299,10 @@ def _check_thermal(scene: Scene, bad) -> None:
     if scene.growth.rate != 0.0:
         bad("thermal.kT", "expected growth.rate = 0 for a thermal run")
     if scene.overdamped and scene.drag.tangential_ratio != 1.0:
-        bad("drag.tangential_ratio", "expected 1 for an overdamped thermal run (the tangent-dependent mobility "
-                                     "needs a divergence drift that is not implemented; the inertial model "
-                                     "supports anisotropic noise)")
+        lo, hi = ANISO_NOISE_RATIOS
+        if not lo <= scene.drag.tangential_ratio <= hi:
+            bad("drag.tangential_ratio", f"expected {lo} ≤ ζ∥/ζ⊥ ≤ {hi} for an overdamped thermal run (the range in "
+                                         f"which its mobility drift is validated), got {scene.drag.tangential_ratio}")
+        if scene.thermal.scheme != "midpoint":
+            bad("thermal.scheme", "expected \"midpoint\" for an overdamped thermal run with anisotropic drag "
+                                  "(drag.tangential_ratio ≠ 1: its mobility drift is that scheme's)")
