@@ -34,6 +34,7 @@ No matplotlib import at module import time (the CLI stays fast); figures are dra
 
 from __future__ import annotations
 
+import ast
 import math
 import os
 from pathlib import Path
@@ -335,11 +336,14 @@ def _axis(vals):
     return uniq, {v: float(i) for i, v in enumerate(uniq)}, [str(v) for v in uniq]
 
 
-def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Path:
-    """A sweep's `column` (sweep.csv: a diagnostic's final value, or `<col>_min`/`_max`)
+def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120, curves: bool = False) -> Path:
+    """A sweep's `column` (sweep.csv: a diagnostic's final value, or `<col>_min`/`_max`/`_mean`)
     against the varied key (one key: a curve), or as a map over two keys (a
-    product sweep: a grid; a zipped one: coloured points). Cases that did not
-    finish (blown up, failed, pending) are marked with red crosses."""
+    product sweep: a grid; a zipped one: coloured points); with `curves`, a
+    product sweep over two keys draws one curve against the first key for each
+    value of the second (the hat curves of a tweezers sweep over turns and
+    forces). Cases that did not finish (blown up, failed, pending) are marked
+    with red crosses."""
     out = Path(out)
     keys = list(read_sweep_toml(out).get("sweep", {}).get("keys", []))
     zipped = bool(read_sweep_toml(out).get("sweep", {}).get("zip", False))
@@ -361,7 +365,27 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Pa
     fig = _figure(7.0, 5.0)
     ax = fig.subplots()
     bad = [r for r in rows if r.get("status") != "done"]
-    if len(keys) == 1:
+    if curves and (len(keys) != 2 or zipped):
+        raise UserError(f"--curves: needs a product sweep over two keys ({out} varies {len(keys)}"
+                        f"{', zipped' if zipped else ''})")
+    if curves:
+        kx, kc = keys
+        ux, px, lx = _axis([r[kx] for r in rows])
+        for j, cv in enumerate(dict.fromkeys(_hashable(r[kc]) for r in rows)):
+            sel = [r for r in rows if _hashable(r[kc]) == cv]
+            pts = sorted((px[r[kx]], value(r)) for r in sel)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", lw=1.4, ms=4, color=f"C{j % 10}",
+                    label=f"{kc} = {_label(cv)}")
+        if bad:
+            ax.plot([px[r[kx]] for r in bad], [0.0] * len(bad), "x", color="red", ms=8, mew=2, label="not done")
+        ax.legend(fontsize="small")
+        ax.set_xlabel(kx)
+        ax.set_ylabel(column)
+        if lx is not None:
+            ax.set_xticks(range(len(lx)), lx)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{column} vs {kx} ({len(rows)} cases)")
+    elif len(keys) == 1:
         k = keys[0]
         uniq, pos, labels = _axis([r[k] for r in rows])
         pts = sorted((pos[r[k]], value(r)) for r in rows)
@@ -414,8 +438,25 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120) -> Pa
     return _save(fig, Path(path) if path is not None else out / f"sweep_{safe}.png", dpi)
 
 
-def make_sweep_plots(out, columns=None, dpi: int = 120) -> list[Path]:
-    return [plot_sweep(out, c, dpi=dpi) for c in (columns or SWEEP_DEFAULT_COLUMNS)]
+def _hashable(v):
+    return tuple(v) if isinstance(v, list) else v
+
+
+def _label(v) -> str:
+    """A varied value for a legend: a vector whose other components are 0 by its one non-zero entry."""
+    if isinstance(v, str) and v.startswith("["):          # a vector read back from sweep.csv
+        try:
+            v = tuple(ast.literal_eval(v))
+        except (ValueError, SyntaxError):
+            return v
+    if isinstance(v, tuple):
+        nz = [c for c in v if not (isinstance(c, (int, float)) and c == 0)]
+        return str(nz[0]) if len(nz) == 1 else "[" + ", ".join(str(c) for c in v) + "]"
+    return str(v)
+
+
+def make_sweep_plots(out, columns=None, dpi: int = 120, curves: bool = False) -> list[Path]:
+    return [plot_sweep(out, c, dpi=dpi, curves=curves) for c in (columns or SWEEP_DEFAULT_COLUMNS)]
 
 
 def plot_spectrum(result, path) -> Path:

@@ -37,6 +37,7 @@ import taichirod as tr
 from taichirod import layout as L
 from taichirod.checkpoint import load_checkpoint
 from taichirod.cli import main
+from taichirod.output import read_diagnostics
 from taichirod.sweep import (RUN_COLUMNS, STATE_DIR, _diag_summary, _set_arg, parse_values, plan_sweep,
                              read_sweep_toml, read_table)
 
@@ -353,6 +354,18 @@ def test_real_cluster_sweep_equals_plain_runs_bitwise(tmp_path, small, capsys):
     assert a.shape[0] > 200 and len(np.unique(a.reshape(-1, 3), axis=0)) > 50
     # --column is refused on a run folder; plot on a run folder still draws the run
     assert main(["plot", str(out / plan.cases[0].name), "--column", "Wr"]) == 2
+    # <column>_mean: the mean over the frames of the run's second half; --curves: one curve per value of
+    # the second key
+    d = read_diagnostics(out / plan.cases[3].name / "diagnostics.csv")
+    late = d["t"] >= 0.5 * d["t"][-1]
+    assert 0 < late.sum() < len(late)
+    assert rows[3]["Wr_mean"] == pytest.approx(float(np.mean(d["Wr"][late])), rel=1e-12, abs=1e-15)
+    capsys.readouterr()
+    assert main(["plot", str(out), "--column", "Wr_mean", "--curves"]) == 0
+    with Image.open(out / "sweep_Wr_mean.png") as im:
+        a = np.asarray(im.convert("RGB"))
+    assert len(np.unique(a.reshape(-1, 3), axis=0)) > 50
+    assert main(["plot", str(out / plan.cases[0].name), "--curves"]) == 2
 
 
 def test_embedded_cluster_batches_equal_plain_runs_and_rerun_recomputes_nothing(tmp_path, small):
@@ -680,3 +693,18 @@ def test_zajac_threshold_against_sqrt3_over_gamma_from_one_sweep(tmp_path):
         import shutil
 
         shutil.copy(fig, Path(__file__).resolve().parents[1] / "docs" / "images" / "zajac_threshold.png")
+
+
+def test_table_means_are_the_second_half_of_each_run(tmp_path, capsys):
+    """sweep.csv's `<column>_mean` is the mean of the column over the frames with t ≥ t_last/2 (the
+    equilibrium value of a run that settles by its half time), next to the final value, minimum
+    and maximum; checked on a real run's diagnostics.csv."""
+    scene = write_ring(tmp_path, t_end=2.0, interval=0.25)
+    assert main(["run", str(scene), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    summary, frames = _diag_summary(tmp_path / "run")
+    d = read_diagnostics(tmp_path / "run" / "diagnostics.csv")
+    late = d["t"] >= 1.0
+    assert frames == len(d["t"]) == 9 and late.sum() == 5
+    for c in ("Wr", "Tw", "energy"):
+        assert summary[f"{c}_mean"] == pytest.approx(float(np.mean(d[c][late])), rel=1e-14, abs=1e-300)
+        assert summary[f"{c}_min"] <= summary[f"{c}_mean"] <= summary[f"{c}_max"]

@@ -35,10 +35,12 @@ def cmd_plot(args) -> int:
     if (Path(args.out) / "sweep.csv").is_file():          # a sweep folder: the sweep plot
         if stats:
             raise UserError(f"--stats: only for a run's output folder ({args.out} is a sweep folder)")
-        paths = make_sweep_plots(args.out, columns, dpi=args.dpi)
+        paths = make_sweep_plots(args.out, columns, dpi=args.dpi, curves=getattr(args, "curves", False))
     else:
         if columns:
             raise UserError(f"--column: only for a sweep folder ({args.out} has no sweep.csv)")
+        if getattr(args, "curves", False):
+            raise UserError(f"--curves: only for a sweep folder ({args.out} has no sweep.csv)")
         paths = _stats_plots(args) if stats else make_plots(args.out, dpi=args.dpi)
     for p in paths:
         print(p)
@@ -52,14 +54,19 @@ def register(subparsers) -> None:
                     "common absolute arclength grid, NaN beyond each frame's length) and omega_st.npz "
                     "(s, t, omega, length, nodes) inside OUT, and print their paths. On a sweep folder (one "
                     "holding sweep.csv): sweep_<column>.png, the column's final value against the varied key "
-                    "(one key) or a map (two keys). With --stats [--t-eq T]: instead, tangent_correlation.png and "
+                    "(one key) or a map (two keys; --curves: one curve per value of the second key). With --stats [--t-eq T]: instead, tangent_correlation.png and "
                     "twist_writhe_hist.png, the equilibrium statistics of the frames and rows with t >= T.")
     p.add_argument("out", metavar="OUT", help="output folder of `taichirod run`, or a sweep folder of "
                                               "`taichirod sweep` (then: sweep_<column>.png)")
     p.add_argument("--dpi", type=int, default=120, help="PNG resolution (default 120)")
     p.add_argument("--column", action="append", default=None, metavar="COL",
                    help="sweep folder only: the sweep.csv column to draw against the varied key(s) (repeatable; "
-                        "default Wr, Tw, Lk, energy: their final values; e.g. Wr_max for the extreme)")
+                        "default Wr, Tw, Lk, energy: their final values; e.g. Wr_max for the extreme, Wr_mean for the "
+                        "mean over the run's second half)")
+    p.add_argument("--curves", action="store_true",
+                   help="sweep folder over two keys (a product): one curve against the first key for each value "
+                        "of the second, instead of a map (e.g. a tweezers sweep: extension against turns, one "
+                        "curve per force)")
     p.add_argument("--stats", action="store_true",
                    help="instead of the default plots, write the equilibrium statistics of a thermal run: "
                         "tangent_correlation.png (C_k vs s = k h with the fitted exp(-s/Lp), Lp ± block error) "

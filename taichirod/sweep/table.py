@@ -1,5 +1,9 @@
-"""DIR/sweep.csv: one row per case (the varied values, status, wall time, and the final value, minimum
-and maximum of every diagnostics column), written and read back."""
+"""DIR/sweep.csv: one row per case (the varied values, status, wall time, and the final value, minimum,
+maximum and late-time mean of every diagnostics column), written and read back.
+
+`<column>_mean` is the mean over the frames in the second half of the case's run (t ≥ t_last/2):
+the equilibrium value of a run that settles by its half time, e.g. the thermal average of a
+tweezers case held after its turns."""
 
 from __future__ import annotations
 
@@ -32,11 +36,14 @@ def _diag_summary(folder: Path) -> tuple[dict, int]:
     if not d or len(d.get("t", [])) == 0:
         return {}, 0
     out = {}
+    t = np.asarray(d["t"], dtype=float)
+    late = t >= 0.5 * t[-1]
     for k, v in d.items():
         out[k] = float(v[-1])
         if k != "t":
             out[f"{k}_min"] = float(np.min(v))
             out[f"{k}_max"] = float(np.max(v))
+            out[f"{k}_mean"] = float(np.mean(np.asarray(v, dtype=float)[late]))
     return out, len(d["t"])
 
 
@@ -45,7 +52,7 @@ def _diag_columns(extra=()) -> list:
     cols = ["t"] if "t" in names else []
     for c in names:
         if c != "t":
-            cols += [c, f"{c}_min", f"{c}_max"]
+            cols += [c, f"{c}_min", f"{c}_max", f"{c}_mean"]
     return cols
 
 
