@@ -379,12 +379,7 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120, curve
         if bad:
             ax.plot([px[r[kx]] for r in bad], [0.0] * len(bad), "x", color="red", ms=8, mew=2, label="not done")
         ax.legend(fontsize="small")
-        ax.set_xlabel(kx)
-        ax.set_ylabel(column)
-        if lx is not None:
-            ax.set_xticks(range(len(lx)), lx)
-        ax.grid(alpha=0.3)
-        ax.set_title(f"{column} vs {kx} ({len(rows)} cases)")
+        _curve_axes(ax, kx, column, lx, len(rows))
     elif len(keys) == 1:
         k = keys[0]
         uniq, pos, labels = _axis([r[k] for r in rows])
@@ -396,12 +391,7 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120, curve
             ax.plot([pos[r[k]] for r in bad], [y0] * len(bad), "x", color="red", ms=8, mew=2,
                     label="not done (blew up, failed or pending)")
             ax.legend(fontsize="small")
-        ax.set_xlabel(k)
-        ax.set_ylabel(column)
-        if labels is not None:
-            ax.set_xticks(range(len(labels)), labels)
-        ax.grid(alpha=0.3)
-        ax.set_title(f"{column} vs {k} ({len(rows)} cases)")
+        _curve_axes(ax, k, column, labels, len(rows))
     else:
         kx, ky = keys
         ux, px, lx = _axis([r[kx] for r in rows])
@@ -436,6 +426,16 @@ def plot_sweep(out, column: str, path: Path | None = None, dpi: int = 120, curve
         ax.set_title(f"{column} over {kx} × {ky} ({len(rows)} cases)")
     safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in column)
     return _save(fig, Path(path) if path is not None else out / f"sweep_{safe}.png", dpi)
+
+
+def _curve_axes(ax, key: str, column: str, labels, cases: int) -> None:
+    """Labels, ticks (categories: their labels), grid and title of a sweep curve plot."""
+    ax.set_xlabel(key)
+    ax.set_ylabel(column)
+    if labels is not None:
+        ax.set_xticks(range(len(labels)), labels)
+    ax.grid(alpha=0.3)
+    ax.set_title(f"{column} vs {key} ({cases} cases)")
 
 
 def _hashable(v):

@@ -422,7 +422,8 @@ def marko_siggia_extension(f, Lp, kT):
 
 
 def discrete_force_extension(n_edges: int, h: float, A_over_kT: float, f_over_kT: float,
-                             n_theta: int = 160, n_psi: int = 256) -> float:
+                             n_theta: int = 160, n_psi: int = 256, clamped_start: bool = False,
+                             end_alignment_over_kT: float = 0.0) -> float:
     """⟨z⟩ = ⟨Σ_i h t_i·ẑ⟩ of the discrete chain (stiff ensemble) with one end
     held and the force f ẑ on the other: edge directions t_1..t_n with the
     weight exp(a Σ cos θ_i − β Σ_joints (1 − c)/(1 + c)), a = f h/kT,
@@ -432,7 +433,14 @@ def discrete_force_extension(n_edges: int, h: float, A_over_kT: float, f_over_kT
     weight depends on θ only, so the joint kernel enters through its average
     over the relative azimuth ψ (trapezoid, `n_psi` points). ⟨z⟩ = h ∂ln Z/∂a
     by a central difference. Exact for the discrete model up to the quadrature
-    (checked against the linear response f⟨R²⟩/(3kT) and f → ∞)."""
+    (checked against the linear response f⟨R²⟩/(3kT) and f → ∞).
+
+    A magnetic-tweezers tether (`clamped_start`): a held edge along ẑ before the
+    `n_edges` free ones, joined to the first by the same joint (its kernel at the
+    pole, exp(−β(1 − u)/(1 + u))), and with `end_alignment_over_kT` = K/kT the last
+    free edge weighted by the bead's aligning potential exp(−K(1 − u)/kT); ⟨z⟩ is
+    then measured from the held edge's midpoint, h/2 + ⟨Σ h u_i⟩ (the clamp point
+    of `extension_force`)."""
     n, h, beta = int(n_edges), float(h), 2.0 * float(A_over_kT) / float(h)
     if n < 1 or not (h > 0 and A_over_kT > 0):
         raise ValueError(f"discrete_force_extension: expected n_edges >= 1, h > 0, A/kT > 0, got {n}, {h}, {A_over_kT}")
@@ -443,17 +451,20 @@ def discrete_force_extension(n_edges: int, h: float, A_over_kT: float, f_over_kT
     c = np.clip(c, -1.0 + 1e-15, 1.0)
     k0 = np.exp(-beta * (1.0 - c) / (1.0 + c)).mean(axis=2)      # ∝ ∫ dψ, constant factors drop out
 
+    pole = np.exp(-beta * (1.0 - u) / (1.0 + u)) if clamped_start else 1.0
+    align = np.exp(-float(end_alignment_over_kT) * (1.0 - u))
+
     def log_z(a):
         g = np.exp(a * (u - 1.0))                                 # e^{a cos θ} scaled by e^{−a}: no overflow
-        v = g * w
+        v = g * w * pole
         lz = 0.0
         for _ in range(n - 1):
             v = g * (k0 @ v) * w
             m = v.max()
             lz += math.log(m)
             v = v / m
-        return lz + math.log(v.sum()) + n * a
+        return lz + math.log((v * align).sum()) + n * a
 
     a = float(f_over_kT) * h
     da = 1e-4 * max(1.0, abs(a))
-    return h * (log_z(a + da) - log_z(a - da)) / (2.0 * da)
+    return h * (log_z(a + da) - log_z(a - da)) / (2.0 * da) + (0.5 * h if clamped_start else 0.0)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import taichirod as tr
+from taichirod import stats
 from taichirod.errors import SceneError
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
@@ -454,13 +455,14 @@ def test_tweezers_obstacle_input_errors():
 
 def test_a_thermal_bead_keeps_the_linking_number_it_was_turned_to():
     """scenes/dna_tweezers.toml (1020 bp at 1 pN, 25 °C, Brownian, contact, bead of 20 nm) turned
-    1.5 times over 1.5 µs, to 2 µs (20 000 steps of 0.1 ns): Lk = Tw + Wr equals the bead's turns
+    1.5 times over 1.5 µs, to 2 µs (20 000 steps of 0.1 ns, straight: no plectoneme to need the
+    scene's 0.05 ns): Lk = Tw + Wr equals the bead's turns
     within 1e-3 at every output (measured ≤ 5e-5) while the noise moves the bead's end edge off the
     field's axis (tilt > 1°) and Tw and Wr fluctuate. The bead's edge carries the bead's frame
     (the smallest rotation from the axis to its tangent, turned); time-parallel transport of that
     edge's frame shed 0.1 turns in 0.5 µs through the holonomy of the tilting tangent."""
     sc = tr.load_scene(SCENES / "dna_tweezers.toml", {"ends.end_turns": 1.5, "ends.end_turn_time": "1.5 us",
-                                                      "physical.t_end": "2 us"})
+                                                      "physical.t_end": "2 us", "run.dt": "0.1 ns"})
     sim = tr.Simulation(sc)
     lk0 = sim.diagnostics()["Lk"]
     unit = sc.units.time_s * 1e6                 # µs per model time unit
@@ -477,3 +479,40 @@ def test_a_thermal_bead_keeps_the_linking_number_it_was_turned_to():
         tws.append(d["Tw"])
     print("bead tilts (deg):", [round(a, 2) for a in tilts], "Tw:", [round(t, 3) for t in tws])
     assert max(tilts) > 1.0
+
+
+@pytest.mark.slow
+def test_a_thermal_tweezers_tether_at_zero_turns_is_the_exact_discrete_tether():
+    """scenes/dna_tweezers.toml at 0 turns and 1 pN (1020 bp, h = Lp/9.7, Brownian, 60 µs of
+    0.1 ns steps, ≈ 4 minutes): the extension along the force averaged over 30–60 µs against the
+    exact discrete chain of this tether (a held start edge, 67 free edges, the bead's alignment
+    K = 20·A/h on the last; `stats.discrete_force_extension`, 302.9 nm), within 1.5 %
+    (measured 300.6 ± 1.0 nm, −0.8 %: the longest mode relaxes in ≈ 21 µs from the straight start,
+    so the late frames are few independent samples); the moment at the bead averages to zero
+    within 3 block errors and Lk stays 0 to 1e-3."""
+    sc = tr.load_scene(SCENES / "dna_tweezers.toml", {"ends.end_turns": 0.0, "run.dt": "0.1 ns"})
+    sim = tr.Simulation(sc)
+    unit = sc.units.time_s * 1e6
+    nm = sc.units.length_m * 1e9
+    z, m, lk = [], [], []
+    t = 0.0
+    while t < 60.0 - 1e-9:
+        t += 0.5
+        sim.advance_to(t / unit)
+        if t >= 30.0:
+            d = sim.diagnostics()
+            z.append(d["extension_force_nm"])
+            m.append(d["end_moment1_pNnm"])
+            lk.append(d["Lk"])
+    h = sc.h * nm
+    A = (1.0 / sc.material.gamma) / sc.thermal.kT * nm
+    kT = 1.380649e-23 * 298.15 * 1e21
+    exact = stats.discrete_force_extension(sc.rod.nodes - 2, h, A, 1.0 / kT, clamped_start=True,
+                                           end_alignment_over_kT=sc.ends.end_alignment * A / h)
+    zm = float(np.mean(z))
+    print(f"tweezers at 0 turns, 1 pN: <z> = {zm:.1f} nm against the exact discrete tether's {exact:.1f} "
+          f"({zm / exact - 1:+.4f}); <M> = {np.mean(m):.2f} pN nm")
+    assert abs(zm / exact - 1.0) < 0.015
+    blocks = np.array(m[: len(m) // 5 * 5]).reshape(5, -1).mean(axis=1)
+    assert abs(np.mean(m)) < 3 * blocks.std(ddof=1) / math.sqrt(5) + 1.0
+    assert max(abs(v) for v in lk) < 1e-3

@@ -25,7 +25,7 @@ LAYERS = {
     # 0 foundation
     "errors": 0, "layout": 0, "grid": 0, "runtime": 0, "messages": 0, "version": 0,
     # 1 configuration
-    "units": 1, "electrostatics": 1, "chain": 1, "scene": 1,
+    "units": 1, "electrostatics": 1, "tweezers": 1, "chain": 1, "scene": 1,
     # 2 model
     "initial": 2, "elastic": 2, "curvature": 2, "tridiagonal": 2, "banded": 2, "contact": 2, "thermal": 2, "writhe": 2,
     "diagnostics": 2, "shapes": 2, "regrid": 2,

@@ -423,3 +423,23 @@ def test_discrete_force_extension_limits():
     assert abs(stats.discrete_force_extension(n, h, a, 1.0) / fine - 1.0) < 1e-8
     zs = [stats.discrete_force_extension(n, h, a, f) for f in (0.1, 1.0, 10.0, 100.0)]
     assert all(np.diff(zs) > 0) and zs[-1] < n * h and zs[-1] > 0.95 * n * h
+
+
+def test_discrete_tether_extension_limits():
+    """The tweezers tether (a held edge along ẑ, then n free edges, the last one aligned by the
+    bead's potential K): without force or bead, ⟨z⟩ from the held edge's midpoint is
+    h/2 + h Σ_{k=1}^{n} ⟨cos φ⟩^k (the joints are independent, the tangent correlation from the
+    held edge ⟨cos φ⟩^k), to 1e-6 at f = 1e-7; the bead's alignment and then the force lengthen
+    it (below the contour length); the quadrature converged to 1e-8."""
+    n, h, a = 12, 0.2, 1.0
+    c = stats.discrete_joint_cos(a, h)
+    z0 = stats.discrete_force_extension(n, h, a, 1e-7, clamped_start=True)
+    want = h / 2 + h * sum(c ** k for k in range(1, n + 1))
+    assert abs(z0 / want - 1.0) < 1e-6, (z0, want)
+    zk = stats.discrete_force_extension(n, h, a, 1e-7, clamped_start=True, end_alignment_over_kT=1e4)
+    zf = stats.discrete_force_extension(n, h, a, 1.0, clamped_start=True, end_alignment_over_kT=1e4)
+    assert z0 < zk < zf < h / 2 + n * h
+    fine = stats.discrete_force_extension(n, h, a, 1.0, n_theta=240, n_psi=384, clamped_start=True,
+                                          end_alignment_over_kT=50.0)
+    assert abs(stats.discrete_force_extension(n, h, a, 1.0, clamped_start=True, end_alignment_over_kT=50.0)
+               / fine - 1.0) < 1e-8
