@@ -108,9 +108,9 @@ def analyse(sweeps: list[Path]) -> None:
             wr, wrse = s["Wr"]
             m_tw = kT * C * 2 * math.pi * tw / l_tw
             col = ""
-            buckled = wr > 0.3 * n + 0.3          # a plectoneme holds most of the turns
-            if not buckled and m_tw < 2 * math.sqrt(kT * A * f):
-                wc, ec = mode_sums(m_tw, f, A, kT)
+            wc, ec = mode_sums(m_tw, f, A, kT) if m_tw < 2 * math.sqrt(kT * A * f) else (math.inf, math.inf)
+            buckled = wr > wc * L + 0.3           # a plectoneme: writhe beyond the stretched chain's by an end loop's
+            if not buckled:
                 wh, eh = mode_sums(m_tw, f, A, kT, math.pi / h)
                 # the grid's extension: the exact discrete tether shifted by the mode sum's change with M
                 col = f"{wc * L:.3f}; {wh * L:.3f} | {(1 - ec) * L:.1f}; {z_exact - (eh - km0) * L:.1f}"
@@ -118,9 +118,9 @@ def analyse(sweeps: list[Path]) -> None:
             print(f"| {n:g} | {s['dt_ns']:.2f}, {s['wall_s'] or float('nan'):.0f} | {z:.1f} ± {zse:.1f} | {mb:.1f} ± {mbse:.1f} | {m_tw:.1f} ± "
                   f"{kT * C * 2 * math.pi * twse / l_tw:.1f} | {tw:.3f} | {wr:.3f} ± {wrse:.3f} | {s['Lk'][0] - n:.1e} | "
                   f"{col or '— (buckled)'} |")
-        # the two-phase regime: a plectoneme shorter than about half the tether (z > 0.4 L); beyond it the
+        # the two-phase regime: a plectoneme shorter than about 60 % of the tether (z > 0.35 L); beyond it the
         # stretched phase runs out and the extension saturates at the bead's and the end loop's size
-        post = [p for p in post if p[1] > 0.4 * L]
+        post = [p for p in post if p[1] > 0.35 * L]
         if len(post) >= 2:
             m_star = float(np.mean([p[3] for p in post]))
             P = tweezers.plectoneme_persistence(m_star, A, C, f, kT)
@@ -128,12 +128,12 @@ def analyse(sweeps: list[Path]) -> None:
             ns = np.array([p[0] for p in post])
             zs = np.array([p[1] for p in post])
             slope, icpt = np.polyfit(ns, zs, 1)
-            zp = np.array([p[1] for p in pre])
-            onset = (icpt - float(np.max(zp))) / -slope if len(zp) else math.nan
-            print(f"after buckling ({', '.join(f'{n:g}' for n in ns)} turns, z > 0.4 L): plateau M* = {m_star:.1f} pN nm (from Tw) → "
+            last = max(pre, key=lambda p: p[0]) if pre else None       # the last unbuckled case
+            onset = (icpt - last[1]) / -slope if last else math.nan
+            print(f"after buckling ({', '.join(f'{n:g}' for n in ns)} turns, z > 0.35 L): plateau M* = {m_star:.1f} pN nm (from Tw) → "
                   f"the two-phase model's P = {P:.1f} nm; its slope {co.slope:.1f} nm/turn against the measured "
                   f"{slope:.1f}; its onset {co.turns_onset:.2f} turns (end loop left out) against the measured fit's "
-                  f"{onset:.2f} (where it meets the longest pre-buckling extension)")
+                  f"{onset:.2f} (where it meets the extension of the last unbuckled case)")
 
 
 def run(forces, turns, out: Path) -> list[Path]:
