@@ -30,8 +30,10 @@ def likely_cause(scene: Scene, dt: float, diag: dict | None = None, contact: boo
                 f"e^{rate * dt:.3g} per step): lower growth.rate or run.dt")
     if getattr(scene.run, "integrator", "rk4") == "implicit":
         if _kT(scene) > 0.0:
+            fixman = "" if getattr(scene, "overdamped", False) and scene.thermal.fixman else ", the Fixman force"
             dt_part = (f"run.dt = {dt:.3g} is likely too large for the thermal scheme's explicit part (the "
-                       f"curvature of a rough thermal chain, the Fixman force): lower run.dt")
+                       f"curvature of a rough thermal chain{fixman}): lower run.dt, or use more rod.nodes if "
+                       f"the rod bends tightly")
             if getattr(scene.thermal, "scheme", "midpoint") == "euler":
                 dt_part += ', or use thermal.scheme = "midpoint" (steps 16–32× longer at the same bias)'
         elif scene.run.dt == AUTO:
