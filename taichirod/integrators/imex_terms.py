@@ -422,10 +422,8 @@ def _newton_sweep(wv: ti.template(), ws: ti.template(), par: ti.template(), b0, 
     (below NEWTON_ROUNDOFF·max|x|/h: an edge vector is a difference of
     positions); returns whether it stepped."""
     ne = n if ti.static(closed) else n - 1
-    if ti.static(_mobility_metric(feats)):
-        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats)
-    else:
-        compute_edges_lean(wv, ws, par, b0, b1, n, closed, feats & ~layout.F_OVERDAMPED)
+    compute_edges_lean(wv, ws, par, b0, b1, n, closed,
+                       ti.static(feats if _mobility_metric(feats) else feats & ~layout.F_OVERDAMPED))
     worst = 0.0
     extent = 0.0
     for b, j in ti.ndrange((b0, b1), ne):
